@@ -1,0 +1,15 @@
+"""ESM-lite: a small teaching implementation of Exploring Successor Matching (ESM).
+
+Modules
+-------
+utils     seeding and the one quick switch (``ESM_QUICK``)
+tabular   gridworlds, successor representations and features (notebook 01)
+matching  successor matching on arrays: F, the diverse set U, Eq. (6) (notebooks 01, 03)
+tasks     the goal tasks by short name, with the sparse 0/1 reward
+buffer    episode replay buffer with HER relabelling
+normalizer running mean/std normalisation
+agent     DDPG with the UVFA critic (and the successor critic)
+train     the training loop (Alg. 1), runs on disk
+"""
+
+__version__ = "0.1.0"
