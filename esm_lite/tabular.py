@@ -387,6 +387,8 @@ class ExplorationResult:
     """(S, G, A) the final goal-conditioned Q-values."""
     psi: np.ndarray | None = field(default=None, repr=False)
     """(S, A, S) ESM's final successor features, None for the other methods."""
+    U_states: np.ndarray | None = None
+    """ESM: the states of U at the last run of Alg. 2, None for the other methods."""
 
 
 class ReplayBuffer:
@@ -537,11 +539,11 @@ def run_exploration(settings: ExplorationSettings, method: str, seed: int) -> Ex
     Q = np.zeros((S, S, A))
     psi = np.zeros((S, A, S)) if method == "esm" else None
     buffer = ReplayBuffer(settings.episodes, settings.horizon)
-    behavior_goals = np.full(settings.k_g, env.goal)
+    behavior_goals, U_states = np.full(settings.k_g, env.goal), None
     goals_log, reached_log, steps, test, behavior = [], [], [], [], []
     for episode in range(settings.episodes):
         if method == "esm" and buffer.size * settings.horizon >= settings.n and episode % settings.select_every == 0:
-            behavior_goals, _ = esm_behavior_goals(psi, buffer, settings, rng)
+            behavior_goals, U_states = esm_behavior_goals(psi, buffer, settings, rng)
         if method == "her" or buffer.size == 0:
             goal = env.goal
         elif method == "achieved":
@@ -564,7 +566,7 @@ def run_exploration(settings: ExplorationSettings, method: str, seed: int) -> Ex
             test.append(success_probability(env, Q[:, env.goal], env.goal, settings.horizon))
             behavior.append(np.mean(reached_log[-settings.eval_every:]))
     return ExplorationResult(method, seed, np.array(steps), np.array(test), np.array(behavior),
-                             np.array(goals_log), buffer.visits(S), Q, psi)
+                             np.array(goals_log), buffer.visits(S), Q, psi, U_states)
 
 
 def run_comparison(settings: ExplorationSettings, methods=METHODS, seeds=range(10)) -> dict:

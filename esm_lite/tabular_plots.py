@@ -1,0 +1,144 @@
+"""Figures of notebook 01, one function per figure, each returning the matplotlib Figure."""
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from esm_lite.tabular import METHODS, GridWorld, curve_summary
+
+METHOD_COLORS = {"her": "tab:gray", "achieved": "tab:blue", "omega": "tab:orange", "esm": "tab:green"}
+"""One colour per behaviour-goal selector, shared by every curve figure."""
+
+
+def _draw_grid(ax, env: GridWorld, values, title: str, cmap: str = "viridis"):
+    """A per-state vector on the map (walls white), with the start and goal marked."""
+    image = ax.imshow(env.to_grid(values), cmap=cmap)
+    for state, label in ((env.start, "S"), (env.goal, "G")):
+        row, col = env.cells[state]
+        ax.text(col, row, label, ha="center", va="center", color="white", fontweight="bold")
+    ax.set_title(title, fontsize=9)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return image
+
+
+def plot_td_error(n_updates, errors, gamma: float):
+    """Max-abs error of the TD-learned M against the closed form, against the number of updates."""
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    ax.loglog(n_updates, errors, marker="o")
+    ax.set_xlabel("TD(0) updates")
+    ax.set_ylabel(r"$\max |M_{TD} - (I-\gamma P_\pi)^{-1}|$")
+    ax.set_title(f"TD estimate of the SR, gamma = {gamma}", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_sr_rows(env: GridWorld, M, states, labels=None):
+    """Rows M(s, .) drawn on the grid, one panel per state in ``states``."""
+    states = list(states)
+    labels = labels or [f"M(s={s}, .)" for s in states]
+    fig, axes = plt.subplots(1, len(states), figsize=(2.8 * len(states), 2.9))
+    for ax, s, label in zip(np.atleast_1d(axes), states, labels):
+        _draw_grid(ax, env, M[s], label, cmap="magma")
+        row, col = env.cells[s]
+        ax.plot(col, row, "c*", markersize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot_eigenvectors(env: GridWorld, eigvals, eigvecs):
+    """Leading eigenvectors of the SR on the grid; their sign changes fall on bottlenecks."""
+    n = eigvecs.shape[1]
+    fig, axes = plt.subplots(1, n, figsize=(2.6 * n, 2.8))
+    for i, ax in enumerate(np.atleast_1d(axes)):
+        _draw_grid(ax, env, eigvecs[:, i], f"eigenvector {i + 1} ({eigvals[i]:.1f})", cmap="coolwarm")
+    fig.tight_layout()
+    return fig
+
+
+def plot_goal_values(env: GridWorld, value_maps, titles):
+    """Several value maps V = M r on the grid side by side (e.g. one per goal, same M)."""
+    fig, axes = plt.subplots(1, len(value_maps), figsize=(3.2 * len(value_maps), 3.0))
+    for ax, V, title in zip(np.atleast_1d(axes), value_maps, titles):
+        fig.colorbar(_draw_grid(ax, env, V, title), ax=ax, fraction=0.046)
+    fig.tight_layout()
+    return fig
+
+
+def plot_similarity(F, U):
+    """F as a heatmap with the rows and columns of U, in selection order, outlined."""
+    F = np.asarray(F)
+    fig, ax = plt.subplots(figsize=(4.2, 3.6))
+    image = ax.imshow(F, cmap="viridis", vmin=min(0.0, F.min()), vmax=1.0)
+    for u in U:
+        ax.axhline(u, color="red", lw=0.6, alpha=0.6)
+        ax.axvline(u, color="red", lw=0.6, alpha=0.6)
+    ax.set_title(f"F = normalised $\\Psi\\Psi^T$ (n = {len(F)}), U in red", fontsize=9)
+    ax.set_xlabel("transition j")
+    ax.set_ylabel("transition i")
+    fig.colorbar(image, ax=ax, fraction=0.046)
+    fig.tight_layout()
+    return fig
+
+
+def plot_selection(env: GridWorld, sampled_states, U_states, goal_states, scores):
+    """The n sampled states, the diverse set U (numbered in selection order) and the top k_g goals by Eq. (6)."""
+    fig, ax = plt.subplots(figsize=(4.8, 4.4))
+    _draw_grid(ax, env, scores, "Eq. (6) score of each goal; U numbered; goals starred", cmap="Greens")
+    sampled = env.cells[np.asarray(sampled_states)]
+    ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled (n)")
+    for order, s in enumerate(U_states, start=1):
+        row, col = env.cells[s]
+        ax.text(col, row, str(order), ha="center", va="center", color="red", fontsize=8, fontweight="bold")
+    goals = env.cells[np.asarray(goal_states)]
+    ax.plot(goals[:, 1], goals[:, 0], "*", color="gold", markeredgecolor="k", markersize=14, label="goals (k_g)")
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_curves(results: dict, key: str = "test_success", ylabel: str = "test success (desired goal)"):
+    """Fig. 2 (key="test_success") or Fig. 4 (key="behavior_success") style: median and 25th-75th band."""
+    fig, ax = plt.subplots(figsize=(5.2, 3.4))
+    for method in [m for m in METHODS if m in results]:
+        summary = curve_summary(results[method], key)
+        color = METHOD_COLORS[method]
+        ax.plot(summary["steps"], summary["median"], color=color, label=method.upper())
+        ax.fill_between(summary["steps"], summary["q25"], summary["q75"], color=color, alpha=0.2)
+    n_seeds = len(next(iter(results.values())))
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_title(f"median and 25th-75th percentile over {n_seeds} seeds", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_goal_distance(results: dict, env: GridWorld, window: int = 10):
+    """Shortest-path distance from the start to each method's behaviour goals (median over seeds, moving mean)."""
+    dist = env.shortest_path_lengths(env.start)
+    fig, ax = plt.subplots(figsize=(5.2, 3.2))
+    kernel = np.ones(window) / window
+    for method in [m for m in METHODS if m in results]:
+        per_seed = np.stack([np.convolve(dist[r.behavior_goals], kernel, mode="valid") for r in results[method]])
+        ax.plot(np.arange(window, per_seed.shape[1] + window), np.median(per_seed, axis=0),
+                color=METHOD_COLORS[method], label=method.upper())
+    ax.axhline(dist[env.goal], color="k", ls="--", lw=0.8, label="desired goal")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("behaviour goal: steps from start")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_coverage(results: dict, env: GridWorld):
+    """Fraction of seeds whose replay buffer visited each state, one panel per method."""
+    methods = [m for m in METHODS if m in results]
+    fig, axes = plt.subplots(len(methods), 1, figsize=(5.0, 1.4 * len(methods)))
+    for ax, method in zip(np.atleast_1d(axes), methods):
+        visited = np.mean([r.visits > 0 for r in results[method]], axis=0)
+        image = _draw_grid(ax, env, visited, f"{method.upper()}: fraction of seeds that visited", cmap="Blues")
+        image.set_clim(0, 1)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,170 @@
+"""Gridworlds, successor representations and the tabular exploration experiment."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from esm_lite import tabular
+
+SMALL = """
+#####
+#S..#
+#..G#
+#####
+"""
+
+TINY_SETTINGS = tabular.ExplorationSettings(episodes=30, eval_every=10, n=16, k=4, n_g=16, k_g=2)
+
+
+@pytest.fixture(scope="module")
+def four_rooms():
+    return tabular.gridworld("four_rooms", slip=0.1)
+
+
+def _random_policy(env, rng):
+    return rng.dirichlet(np.ones(env.n_actions), size=env.n_states)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_closed_form_sr_inverts_i_minus_gamma_p(four_rooms, seed):
+    rng = np.random.default_rng(seed)
+    P_pi = tabular.policy_transition_matrix(four_rooms, _random_policy(four_rooms, rng))
+    np.testing.assert_allclose(P_pi.sum(axis=1), 1.0)
+    M = tabular.successor_representation(P_pi, 0.9)
+    np.testing.assert_allclose((np.eye(len(M)) - 0.9 * P_pi) @ M, np.eye(len(M)), atol=1e-9)
+    np.testing.assert_allclose(M.sum(axis=1), 1.0 / (1.0 - 0.9))
+
+
+def test_td_learned_sr_is_close_to_closed_form():
+    env = tabular.parse_map(SMALL)
+    pi = tabular.uniform_policy(env)
+    M = tabular.successor_representation(tabular.policy_transition_matrix(env, pi), 0.8)
+    s, s_next = tabular.sample_transitions(env, pi, 40_000, np.random.default_rng(0))
+    M_td, errors = tabular.td_successor_representation(s, s_next, env.n_states, 0.8, 0.01,
+                                                       checkpoints=[100, 40_000], M_true=M)
+    assert np.abs(M_td - M).max() < 0.2  # about 10% of the largest entry of M (2.2)
+    assert errors[-1] < errors[0]
+
+
+def test_state_action_sr_averages_to_state_sr_and_gives_successor_features(four_rooms):
+    rng = np.random.default_rng(1)
+    pi = _random_policy(four_rooms, rng)
+    M = tabular.successor_representation(tabular.policy_transition_matrix(four_rooms, pi), 0.9)
+    M_sa = tabular.state_action_sr(four_rooms, pi, 0.9)
+    np.testing.assert_allclose(np.einsum("sa,sat->st", pi, M_sa), M, atol=1e-9)
+    phi = rng.normal(size=(four_rooms.n_states, 3))
+    psi = tabular.successor_features(M, phi)
+    P_pi = tabular.policy_transition_matrix(four_rooms, pi)
+    np.testing.assert_allclose(psi, phi + 0.9 * P_pi @ psi, atol=1e-9)  # Eq. (1) as a Bellman equation
+
+
+def test_values_and_goal_q_values_satisfy_bellman(four_rooms):
+    pi = tabular.uniform_policy(four_rooms)
+    M_sa = tabular.state_action_sr(four_rooms, pi, 0.9)
+    M = tabular.successor_representation(tabular.policy_transition_matrix(four_rooms, pi), 0.9)
+    for goal in (four_rooms.goal, 7):
+        r = tabular.goal_features(four_rooms.n_states, goal)[0]
+        V = tabular.values(M, r)
+        Q = tabular.goal_q_values(M_sa, goal)
+        np.testing.assert_allclose(Q, r[:, None] + 0.9 * four_rooms.P @ V, atol=1e-9)
+        np.testing.assert_allclose((pi * Q).sum(axis=1), V, atol=1e-9)
+
+
+def test_greedy_policy_splits_ties_and_mixes_epsilon():
+    pi = tabular.greedy_policy(np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0]]), epsilon=0.2)
+    np.testing.assert_allclose(pi, [[0.45, 0.45, 0.05, 0.05], [0.05, 0.85, 0.05, 0.05]])
+
+
+def test_leading_sr_eigenvector_is_constant_for_the_random_walk(four_rooms):
+    pi = tabular.uniform_policy(four_rooms)
+    M = tabular.successor_representation(tabular.policy_transition_matrix(four_rooms, pi), 0.9)
+    eigvals, eigvecs = tabular.sr_eigenvectors(M, 3)
+    assert eigvals[0] == pytest.approx(10.0)
+    assert np.ptp(np.abs(eigvecs[:, 0])) < 1e-9
+    assert eigvals[0] >= eigvals[1] >= eigvals[2]
+
+
+@pytest.mark.parametrize("ascii_map, message", [
+    ("#####\n#..G#\n#####", "exactly one start"),
+    ("#####\n#S..#\n#####", "exactly one goal"),
+    ("#####\n#SS.G#\n#####", "ragged"),
+    ("######\n#SS.G#\n######", "exactly one start"),
+    ("#####\n#S#G#\n#####", "cannot be reached"),
+    ("#####\n#S.x#\n#G..#\n#####", "unknown map characters"),
+    ("\n\n", "empty"),
+])
+def test_malformed_maps_are_refused(ascii_map, message):
+    with pytest.raises(ValueError, match=message):
+        tabular.parse_map(ascii_map)
+
+
+def test_map_states_and_shortest_path():
+    env = tabular.parse_map(SMALL)
+    assert env.n_states == 6 and env.shape == (4, 5)
+    assert env.shortest_path_lengths(env.start)[env.goal] == 3
+    np.testing.assert_allclose(env.P.sum(axis=2), 1.0)
+    assert np.isnan(env.to_grid(np.arange(6))[0, 0])
+
+
+def test_u_maze_goal_is_far_from_start():
+    env = tabular.gridworld("u_maze")
+    assert env.shortest_path_lengths(env.start)[env.goal] >= 20
+
+
+def test_success_probability_of_a_perfect_policy_is_one():
+    env = tabular.parse_map(SMALL)
+    dist = env.shortest_path_lengths(env.goal)
+    Q_g = -dist[env.next_state].astype(float)  # move to the neighbour closest to the goal
+    assert tabular.success_probability(env, Q_g, env.goal, horizon=3) == pytest.approx(1.0)
+    assert tabular.success_probability(env, Q_g, env.goal, horizon=2) == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("method", tabular.METHODS)
+def test_same_seed_gives_the_same_curve(method):
+    first = tabular.run_exploration(TINY_SETTINGS, method, seed=3)
+    again = tabular.run_exploration(TINY_SETTINGS, method, seed=3)
+    np.testing.assert_array_equal(first.test_success, again.test_success)
+    np.testing.assert_array_equal(first.behavior_success, again.behavior_success)
+    np.testing.assert_array_equal(first.behavior_goals, again.behavior_goals)
+    assert first.steps.tolist() == [500, 1000, 1500]
+    assert np.all((0 <= first.test_success) & (first.test_success <= 1 + 1e-9))
+
+
+def test_her_pursues_the_desired_goal_and_esm_selects_achieved_goals():
+    env = tabular.gridworld(TINY_SETTINGS.maze)
+    her = tabular.run_exploration(TINY_SETTINGS, "her", seed=0)
+    esm = tabular.run_exploration(TINY_SETTINGS, "esm", seed=0)
+    assert np.all(her.behavior_goals == env.goal)
+    assert np.all(esm.visits[esm.behavior_goals[1:]] > 0)
+    assert len(esm.U_states) == TINY_SETTINGS.k
+
+
+def test_comparison_summary_and_steps_to_success():
+    results = tabular.run_comparison(TINY_SETTINGS, methods=("her",), seeds=[0, 1])
+    summary = tabular.curve_summary(results["her"])
+    assert summary["median"].shape == summary["q25"].shape == (3,)
+    assert tabular.steps_to_success(results["her"]) is None
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(k=70), "k = 70 must not exceed n"),
+    (dict(k_g=80), "k_g = 80 must not exceed n_g"),
+    (dict(episodes=0), "episodes must be a positive"),
+    (dict(horizon=-1), "horizon must be a positive"),
+    (dict(gamma=1.0), "gamma must be in"),
+    (dict(maze="nowhere"), "unknown maze"),
+])
+def test_bad_settings_are_refused(change, message):
+    with pytest.raises(ValueError, match=message):
+        replace(tabular.ExplorationSettings(), **change)
+
+
+def test_unknown_method_and_bad_shapes_are_refused(four_rooms):
+    with pytest.raises(ValueError, match="unknown method"):
+        tabular.run_exploration(TINY_SETTINGS, "random", seed=0)
+    with pytest.raises(ValueError, match="pi must have shape"):
+        tabular.policy_transition_matrix(four_rooms, np.ones((3, 4)) / 4)
+    with pytest.raises(ValueError, match="phi must have shape"):
+        tabular.successor_features(np.eye(four_rooms.n_states), np.ones((3, 2)))
+    with pytest.raises(ValueError, match="values must have shape"):
+        four_rooms.to_grid(np.ones(3))
