@@ -1,0 +1,106 @@
+"""An episode replay buffer with HER relabelling (the ``future`` strategy).
+
+Episode ``i`` of length ``L`` is stored as observations ``obs[i, 0..L]``, achieved goals
+``ag[i, 0..L]`` (``ag[i, t]`` is phi_o(s_t)), actions ``actions[i, 0..L-1]`` and the
+behaviour goal that its rollout pursued. Transition ``t`` goes from ``obs[i, t]`` to
+``obs[i, t+1]`` and is rewarded on ``ag[i, t+1]`` (Sec. III-A). The buffer is FIFO over
+episodes: when it is full the oldest episode is overwritten.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class EpisodeBuffer:
+    """Fixed-capacity store of episodes of at most ``max_steps`` transitions."""
+
+    def __init__(self, capacity: int, max_steps: int, obs_dim: int, goal_dim: int, act_dim: int):
+        if capacity <= 0 or max_steps <= 0:
+            raise ValueError(f"capacity ({capacity}) and max_steps ({max_steps}) must be positive")
+        self.capacity, self.max_steps = capacity, max_steps
+        self.obs = np.zeros((capacity, max_steps + 1, obs_dim), np.float32)
+        self.ag = np.zeros((capacity, max_steps + 1, goal_dim), np.float32)
+        self.actions = np.zeros((capacity, max_steps, act_dim), np.float32)
+        self.behavior_goal = np.zeros((capacity, goal_dim), np.float32)
+        self.desired_goal = np.zeros((capacity, goal_dim), np.float32)
+        self.behavior_success = np.zeros(capacity, bool)
+        self.length = np.zeros(capacity, np.int64)
+        self.n_stored = 0  # episodes held now (<= capacity)
+        self.n_added = 0  # episodes ever added; the next one goes to n_added % capacity
+
+    def __len__(self) -> int:
+        return self.n_stored
+
+    @property
+    def n_transitions(self) -> int:
+        return int(self.length[: self.n_stored].sum())
+
+    def store_episode(self, obs, ag, actions, behavior_goal, desired_goal, behavior_success: bool) -> None:
+        """Add one episode: obs (L+1, obs_dim), ag (L+1, goal_dim), actions (L, act_dim)."""
+        obs, ag, actions = np.asarray(obs), np.asarray(ag), np.asarray(actions)
+        L = actions.shape[0]
+        if not 1 <= L <= self.max_steps or obs.shape[0] != L + 1 or ag.shape[0] != L + 1:
+            raise ValueError(
+                f"an episode needs 1..{self.max_steps} actions and one more observation and "
+                f"achieved goal; got obs {obs.shape}, ag {ag.shape}, actions {actions.shape}"
+            )
+        i = self.n_added % self.capacity
+        self.obs[i, : L + 1], self.ag[i, : L + 1], self.actions[i, :L] = obs, ag, actions
+        self.behavior_goal[i], self.desired_goal[i] = behavior_goal, desired_goal
+        self.behavior_success[i], self.length[i] = behavior_success, L
+        self.n_added += 1
+        self.n_stored = min(self.n_stored + 1, self.capacity)
+
+    def sample_transitions(self, batch_size: int, rng: np.random.Generator):
+        """Uniform over stored transitions: episode indices and time steps, each (B,)."""
+        if self.n_stored == 0:
+            raise ValueError("the buffer is empty: store an episode before sampling")
+        lengths = self.length[: self.n_stored]
+        ep = rng.choice(self.n_stored, size=batch_size, p=lengths / lengths.sum())
+        t = np.floor(rng.random(batch_size) * lengths[ep]).astype(np.int64)
+        return ep, t
+
+    def future_steps(self, ep: np.ndarray, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """HER ``future``: for transition t, a step j uniform in [t+1, L], so ag[j] is the goal
+        achieved by this transition's next state or by a later one of the same episode."""
+        span = self.length[ep] - t
+        return t + 1 + np.floor(rng.random(len(t)) * span).astype(np.int64)
+
+    def sample(self, batch_size: int, rng: np.random.Generator, relabel_prob: float, task) -> dict:
+        """A minibatch with goals relabelled by ``future`` with probability ``relabel_prob``,
+        rewarded by ``task.compute_reward`` on the relabelled goals."""
+        if not 0.0 <= relabel_prob <= 1.0:
+            raise ValueError(f"relabel_prob must be in [0, 1], got {relabel_prob}")
+        ep, t = self.sample_transitions(batch_size, rng)
+        future = self.future_steps(ep, t, rng)
+        relabel = rng.random(batch_size) < relabel_prob
+        goal = np.where(relabel[:, None], self.ag[ep, future], self.behavior_goal[ep])
+        ag_next = self.ag[ep, t + 1]
+        return {
+            "obs": self.obs[ep, t],
+            "next_obs": self.obs[ep, t + 1],
+            "action": self.actions[ep, t],
+            "goal": goal,
+            "ag_next": ag_next,
+            "reward": task.compute_reward(ag_next, goal),
+            "ep": ep,
+            "t": t,
+        }
+
+    def sample_achieved_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """n achieved goals phi_o(s) drawn uniformly over the stored states (the next state of
+        a uniformly drawn transition)."""
+        ep, t = self.sample_transitions(n, rng)
+        return self.ag[ep, t + 1].copy()
+
+    def state_dict(self) -> dict:
+        n = self.n_stored
+        keep = ("obs", "ag", "actions", "behavior_goal", "desired_goal", "behavior_success", "length")
+        return {"arrays": {k: getattr(self, k)[:n].copy() for k in keep},
+                "n_stored": n, "n_added": self.n_added}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = state["n_stored"]
+        for k, v in state["arrays"].items():
+            getattr(self, k)[:n] = v
+        self.n_stored, self.n_added = n, state["n_added"]

@@ -1,0 +1,50 @@
+"""Command line: ``python -m esm_lite train ...`` and ``python -m esm_lite figure NAME``."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .config import TrainConfig, _flag
+from .train import config_fields, train
+
+RUN_IDENTITY = ("task", "critic", "goals", "steps", "seed")
+
+
+def _add_train_options(parser: argparse.ArgumentParser) -> None:
+    for f in config_fields():
+        kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
+        default = f" (default: {f.default})"
+        if f.name not in RUN_IDENTITY:
+            default = f" (default: {f.default}, unless the task sets its own)"
+        parser.add_argument(f"--{_flag(f.name)}", dest=f.name, type=kind, default=None,
+                            choices=f.metadata.get("choices"), help=f.metadata["help"] + default)
+    parser.add_argument("--out", default=None,
+                        help="run folder (default: runs/TASK/CRITIC-GOALS/seedSEED)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the interrupted run in --out from its last checkpoint")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m esm_lite", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_train_options(sub.add_parser("train", help="train one agent (Alg. 1) into a run folder"))
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "train":
+        settings = {f.name: getattr(args, f.name) for f in config_fields()}
+        task = settings.pop("task") or TrainConfig.task
+        try:
+            config = TrainConfig.for_task(task, **settings)
+            out = args.out or f"runs/{config.task}/{config.critic}-{config.goals}/seed{config.seed}"
+            run = train(config, out, resume=args.resume, progress_bar=not args.no_progress)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        rows = run.progress_path.read_text().strip().splitlines()
+        print(f"finished: {len(rows) - 1} epochs; last row: {rows[-1]}")
+        print(f"results in {run.dir}/ (config.json, progress.csv, checkpoint.pt)")
+    return 0

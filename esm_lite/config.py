@@ -1,0 +1,79 @@
+"""The settings of a training run: one dataclass, a line of help per field.
+
+``TrainConfig.for_task(task, **overrides)`` starts from these defaults, applies the
+task's own defaults (``Task.train_defaults``, like a per-environment hyperparameter
+file) and then the caller's overrides, and checks every value.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+
+def _f(default, help: str, **limits):
+    return field(default=default, metadata={"help": help, **limits})
+
+
+@dataclass
+class TrainConfig:
+    """Settings of one run of Alg. 1 (DDPG settings from Table II)."""
+
+    task: str = _f("fetch-reach", "task short name (see esm_lite.tasks.TASKS)")
+    critic: str = _f("uvfa", "critic: uvfa (Fig. 1(a)) or successor (Fig. 1(c), Eq. (2))", choices=("uvfa", "successor"))
+    goals: str = _f("her", "behaviour-goal selector (see esm_lite.goals.SELECTORS)")
+    steps: int = _f(5000, "budget of environment steps (training rollouts; evaluation not counted)", low=1)
+    seed: int = _f(0, "random seed of networks, exploration, sampling and environment resets", low=0)
+    episodes_per_cycle: int = _f(2, "rollouts collected per cycle, stepped side by side", low=1)
+    cycles_per_epoch: int = _f(10, "cycles per epoch; an evaluation follows each epoch", low=1)
+    updates_per_cycle: int = _f(40, "gradient updates after each cycle's rollouts", low=0)
+    batch_size: int = _f(256, "minibatch size (Table II)", low=1)
+    buffer_size: int = _f(1_000_000, "replay capacity in transitions (Table I)", low=1)
+    relabel_prob: float = _f(0.8, "probability of relabelling a sampled goal with a future achieved goal (HER)", low=0.0, high=1.0)
+    hidden: int = _f(256, "width of each hidden layer", low=1)
+    layers: int = _f(3, "hidden layers in every network", low=1)
+    actor_lr: float = _f(1e-3, "actor learning rate (Table II)", low=0.0, low_open=True)
+    critic_lr: float = _f(1e-3, "critic learning rate (Table II)", low=0.0, low_open=True)
+    gamma: float = _f(0.98, "discount factor", low=0.0, high=1.0, low_open=True, high_open=True)
+    polyak: float = _f(0.95, "Polyak coefficient of the target networks, applied after every update (Table II)", low=0.0, high=1.0, high_open=True)
+    action_l2: float = _f(1.0, "weight of the actor's action L2 penalty (Table II)", low=0.0)
+    noise_eps: float = _f(0.2, "std of Gaussian exploration noise, as a fraction of the action range (Table II)", low=0.0)
+    random_eps: float = _f(0.3, "probability of a uniformly random exploration action (Table II)", low=0.0, high=1.0)
+    n_test_episodes: int = _f(10, "deterministic evaluation episodes on desired goals after each epoch", low=10)
+    torch_threads: int = _f(1, "torch CPU threads (results are reproducible for a fixed value)", low=1)
+
+    @classmethod
+    def for_task(cls, task: str, **overrides) -> "TrainConfig":
+        """Defaults, then the task's defaults, then ``overrides`` (None values are ignored)."""
+        from .tasks import get_task
+
+        values = dict(get_task(task).train_defaults)
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        unknown = set(values) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown settings {sorted(unknown)}; known: {[f.name for f in fields(cls)]}")
+        config = cls(task=task, **values)
+        config.validate()
+        return config
+
+    def validate(self) -> None:
+        """Refuse impossible values with a message that names the setting and its range."""
+        from .goals import SELECTORS
+        from .tasks import get_task
+
+        get_task(self.task)
+        if self.goals not in SELECTORS:
+            raise ValueError(f"unknown --goals {self.goals!r}; choose one of: {', '.join(SELECTORS)}")
+        for f in fields(self):
+            value, m = getattr(self, f.name), f.metadata
+            if "choices" in m and value not in m["choices"]:
+                raise ValueError(f"--{_flag(f.name)} must be one of {', '.join(m['choices'])}, got {value!r}")
+            if "low" in m and (value < m["low"] or (m.get("low_open") and value == m["low"])):
+                raise ValueError(f"--{_flag(f.name)} must be {'>' if m.get('low_open') else '>='} {m['low']}, got {value}")
+            if "high" in m and (value > m["high"] or (m.get("high_open") and value == m["high"])):
+                raise ValueError(f"--{_flag(f.name)} must be {'<' if m.get('high_open') else '<='} {m['high']}, got {value}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _flag(name: str) -> str:
+    return name.replace("_", "-")

@@ -1,0 +1,150 @@
+"""The goal tasks by short name, with the paper's sparse 0/1 reward (Sec. III-A).
+
+    r = 1  if ||phi_o(s') - g||_2 <= delta_g,  else 0
+
+gymnasium-robotics Fetch tasks give -1/0 and the mazes give 0/1; here every task
+uses 0/1 from one vectorised function, ``Task.compute_reward``, which is also what
+HER relabelling calls. A rollout ends when its goal is reached on the tasks marked
+``end_on_success`` (the mazes: the long-horizon setting of the paper); the Fetch
+tasks run their fixed 50 steps.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+R, G = "r", "g"  # start and goal cells in a gymnasium-robotics maze map
+
+U_MAZE = [
+    [1, 1, 1, 1, 1],
+    [1, G, 0, 0, 1],
+    [1, 1, 1, 0, 1],
+    [1, R, 0, 0, 1],
+    [1, 1, 1, 1, 1],
+]
+MEDIUM_MAZE = [
+    [1, 1, 1, 1, 1, 1, 1, 1],
+    [1, R, 0, 1, 1, 0, 0, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1],
+    [1, 1, 0, 0, 0, 1, 1, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1],
+    [1, 0, 1, 0, 0, 1, 0, 1],
+    [1, 0, 0, 0, 1, 0, G, 1],
+    [1, 1, 1, 1, 1, 1, 1, 1],
+]
+LARGE_MAZE = [
+    [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+    [1, R, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
+    [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1],
+    [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
+    [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1],
+    [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
+    [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1, 0, 0, G, 1],
+    [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One goal task: how to make its environment and how to score a goal."""
+
+    name: str
+    env_id: str
+    distance_threshold: float  # delta_g of Sec. III-A
+    end_on_success: bool  # a rollout ends when its goal is reached
+    description: str
+    env_kwargs: dict = field(default_factory=dict)
+    train_defaults: dict = field(default_factory=dict)  # per-task overrides of TrainConfig
+
+    def make_env(self) -> gym.Env:
+        """A fresh environment. Mazes are made continuing, so that this package, not the
+        environment, decides when a rollout towards a *behaviour* goal has ended."""
+        import gymnasium_robotics
+
+        gym.register_envs(gymnasium_robotics)
+        return gym.make(self.env_id, **self.env_kwargs)
+
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """Sparse reward of Sec. III-A, batch in, batch out: (B, goal_dim) x2 -> (B,) of 0/1."""
+        achieved, desired = np.asarray(achieved), np.asarray(desired)
+        if achieved.shape != desired.shape or achieved.ndim < 1:
+            raise ValueError(
+                f"achieved {achieved.shape} and desired {desired.shape} goals must have the "
+                "same shape (..., goal_dim)"
+            )
+        distance = np.linalg.norm(achieved - desired, axis=-1)
+        return (distance <= self.distance_threshold).astype(np.float32)
+
+    def success(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """The success flag: the goal is within delta_g (the reward, as booleans)."""
+        return self.compute_reward(achieved, desired) > 0.5
+
+
+def _maze(env_id: str, maze_map, description: str, **train_defaults) -> dict:
+    return dict(
+        env_id=env_id,
+        distance_threshold=0.45,
+        end_on_success=True,
+        description=description,
+        env_kwargs=dict(maze_map=maze_map, continuing_task=True, reset_target=False),
+        train_defaults=train_defaults,
+    )
+
+
+def _fetch(env_id: str, description: str, **train_defaults) -> dict:
+    return dict(
+        env_id=env_id,
+        distance_threshold=0.05,
+        end_on_success=False,
+        description=description,
+        train_defaults=train_defaults,
+    )
+
+
+_MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, updates_per_cycle=50)
+
+TASKS: dict[str, Task] = {
+    name: Task(name=name, **spec)
+    for name, spec in {
+        "point-umaze": _maze(
+            "PointMaze_UMaze-v3", U_MAZE,
+            "point mass, U-maze: fixed start, goal on the far side of the barrier",
+            **_MAZE_DEFAULTS,
+        ),
+        "point-medium": _maze(
+            "PointMaze_Medium-v3", MEDIUM_MAZE,
+            "point mass, 8x8 maze: fixed start and goal in opposite corners",
+            **_MAZE_DEFAULTS,
+        ),
+        "point-large": _maze(
+            "PointMaze_Large-v3", LARGE_MAZE,
+            "point mass, 9x12 maze: fixed start and goal in opposite corners",
+            **_MAZE_DEFAULTS,
+        ),
+        "ant-umaze": _maze(
+            "AntMaze_UMaze-v5", U_MAZE,
+            "quadruped ant, U-maze: fixed start, goal at the far end of the U",
+            **_MAZE_DEFAULTS,
+        ),
+        "fetch-reach": _fetch(
+            "FetchReach-v4", "Fetch arm: move the gripper to a goal position",
+            hidden=64, cycles_per_epoch=5, updates_per_cycle=20,
+        ),
+        "fetch-push": _fetch(
+            "FetchPush-v4", "Fetch arm: push a block to a goal on the table",
+        ),
+        "fetch-pick-place": _fetch(
+            "FetchPickAndPlace-v4", "Fetch arm: pick a block and place it at a goal, maybe in the air",
+        ),
+    }.items()
+}
+
+
+def get_task(name: str) -> Task:
+    """The task of this short name; an unknown name is an error listing the known ones."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; choose one of: {', '.join(TASKS)}")
+    return TASKS[name]

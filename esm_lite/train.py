@@ -1,0 +1,268 @@
+"""The training loop in the shape of Alg. 1, and runs on disk.
+
+    for each epoch:
+        for each cycle:
+            G <- selector.behavior_goals(...)          # Alg. 1 line 3, Alg. 3
+            collect one rollout per behaviour goal     # lines 4-9
+            updates_per_cycle updates on HER batches   # lines 10-17
+        deterministic evaluation on desired goals
+
+A run lives in one folder: ``config.json`` (settings, seed, commit, machine, command),
+``progress.csv`` (a row per epoch, written as it ends) and ``checkpoint.pt`` (everything
+needed to continue, rewritten after every epoch). ``resume=True`` continues from the
+checkpoint; environment resets are seeded by episode number, so a resumed run gives the
+same rows as an uninterrupted one.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from .agent import DDPG
+from .buffer import EpisodeBuffer
+from .config import TrainConfig
+from .goals import make_selector
+from .tasks import Task, get_task
+from .utils import set_seed
+
+COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavior_success",
+           "critic_loss", "actor_loss", "wall_s"]
+TRAIN_STREAM, TEST_STREAM = 0, 1  # seed streams of environment resets
+
+
+def reset_seed(seed: int, stream: int, index: int) -> int:
+    """The seed of reset number ``index`` of a stream: fixed by (run seed, stream, index)."""
+    return int(np.random.SeedSequence([seed, stream, index]).generate_state(1)[0])
+
+
+def rollout(envs, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dict:
+    """Run one episode in each env side by side, pursuing the goals ``choose_goals(desired)``
+    returns. With ``rng`` the agent explores; without, it acts deterministically.
+
+    A rollout ends at the time limit, or, on tasks with ``end_on_success``, at the step
+    its goal is reached. Success is the goal being reached at the last step.
+    """
+    first = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds)]
+    desired = np.stack([o["desired_goal"] for o in first]).astype(np.float32)
+    goals = choose_goals(desired)
+    E, T = len(envs), envs[0].spec.max_episode_steps
+    obs = np.zeros((E, T + 1, first[0]["observation"].shape[0]), np.float32)
+    ag = np.zeros((E, T + 1, desired.shape[1]), np.float32)
+    actions = np.zeros((E, T, agent.act_dim), np.float32)
+    obs[:, 0] = [o["observation"] for o in first]
+    ag[:, 0] = [o["achieved_goal"] for o in first]
+    length = np.full(E, T)
+    active = np.ones(E, bool)
+    for t in range(T):
+        actions[:, t] = agent.act(obs[:, t], goals, rng)
+        for i in np.flatnonzero(active):
+            o, _, terminated, truncated, _ = envs[i].step(actions[i, t])
+            obs[i, t + 1], ag[i, t + 1] = o["observation"], o["achieved_goal"]
+            reached = task.end_on_success and task.success(ag[i, t + 1], goals[i])
+            if reached or terminated or truncated:
+                length[i], active[i] = t + 1, False
+        if not active.any():
+            break
+    success = task.success(ag[np.arange(E), length], goals)
+    return dict(obs=obs, ag=ag, actions=actions, length=length, goals=goals, desired=desired,
+                success=success)
+
+
+def machine_info() -> dict:
+    return {"node": platform.node(), "platform": platform.platform(), "processor": platform.processor(),
+            "cpus": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__}
+
+
+def git_commit() -> str:
+    """HEAD of the repository this package lives in, with ``-dirty`` for uncommitted changes."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                                text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                               capture_output=True, text=True).stdout.strip()
+        return commit + ("-dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+class Run:
+    """One run folder: config.json, progress.csv and checkpoint.pt."""
+
+    def __init__(self, out: str | os.PathLike):
+        self.dir = Path(out)
+        self.config_path = self.dir / "config.json"
+        self.progress_path = self.dir / "progress.csv"
+        self.checkpoint_path = self.dir / "checkpoint.pt"
+
+    def exists(self) -> bool:
+        return self.config_path.exists()
+
+    def check_can_start(self, config: TrainConfig, resume: bool) -> None:
+        """Refuse, before any work, a run folder that would be overwritten or mixed."""
+        if self.exists() and not resume:
+            raise ValueError(f"run folder {self.dir} already holds a run: pass --resume to continue "
+                             "it, or choose another --out")
+        if resume and not self.exists():
+            raise ValueError(f"--resume: no run in {self.dir} (no config.json); drop --resume to start one")
+        if resume:
+            stored = json.loads(self.config_path.read_text())["settings"]
+            differ = [f"{k}: {stored.get(k)!r} -> {v!r}" for k, v in config.to_dict().items()
+                      if k != "steps" and stored.get(k) != v]
+            if differ:
+                raise ValueError(f"--resume with other settings than the run in {self.dir} "
+                                 f"({'; '.join(differ)}); only --steps may change on resume")
+
+    def write_config(self, config: TrainConfig, wall_s: float, status: str) -> None:
+        """config.json: settings and provenance; every invocation appends a session."""
+        record = json.loads(self.config_path.read_text()) if self.exists() else {"sessions": []}
+        session = {"command": " ".join(sys.argv), "commit": git_commit(), "machine": machine_info(),
+                   "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        if status == "running":
+            record["sessions"].append(session)
+        record.update(settings=config.to_dict(), seed=config.seed, status=status, wall_s=round(wall_s, 2))
+        self.dir.mkdir(parents=True, exist_ok=True)
+        _atomic_write_text(self.config_path, json.dumps(record, indent=2))
+
+    def write_progress(self, rows: list[dict]) -> None:
+        tmp = self.progress_path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(tmp, self.progress_path)
+
+    def save_checkpoint(self, state: dict) -> None:
+        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, self.checkpoint_path)
+
+    def load_checkpoint(self) -> dict | None:
+        if not self.checkpoint_path.exists():
+            return None
+        return torch.load(self.checkpoint_path, weights_only=False)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def read_progress(path: str | os.PathLike) -> list[dict]:
+    """The rows of a progress.csv as dicts of floats."""
+    with open(path, newline="") as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def make_agent(config: TrainConfig, env) -> DDPG:
+    """The DDPG agent for this config and environment (the critic chosen by ``config.critic``)."""
+    space = env.observation_space
+    obs_dim, goal_dim = space["observation"].shape[0], space["desired_goal"].shape[0]
+    act_dim, max_action = env.action_space.shape[0], float(env.action_space.high[0])
+    if config.critic != "uvfa":
+        raise ValueError(f"critic {config.critic!r} is not available yet; use --critic uvfa")
+    return DDPG(obs_dim, goal_dim, act_dim, config, max_action)
+
+
+def evaluate(test_envs, task: Task, agent: DDPG, seed: int) -> float:
+    """Test success: deterministic rollouts on desired goals, the same goals every epoch."""
+    seeds = [reset_seed(seed, TEST_STREAM, i) for i in range(len(test_envs))]
+    return float(rollout(test_envs, task, agent, seeds, lambda desired: desired)["success"].mean())
+
+
+def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> Run:
+    """Train one agent by Alg. 1 and write the run folder ``out``; return the Run."""
+    config.validate()
+    run = Run(out)
+    run.check_can_start(config, resume)
+    task = get_task(config.task)
+    torch.set_num_threads(config.torch_threads)
+    rng = set_seed(config.seed)
+    envs = [task.make_env() for _ in range(config.episodes_per_cycle)]
+    test_envs = [task.make_env() for _ in range(config.n_test_episodes)]
+    agent = make_agent(config, envs[0])
+    selector = make_selector(config.goals, config)
+    T = envs[0].spec.max_episode_steps
+    capacity = config.buffer_size // T
+    if not task.end_on_success:  # fixed-length episodes: no more than the budget needs
+        capacity = min(capacity, -(-config.steps // T) + config.cycles_per_epoch * config.episodes_per_cycle)
+    if capacity < 1:
+        raise ValueError(f"--buffer-size {config.buffer_size} holds no episode of {T} steps; raise it")
+    space = envs[0].observation_space
+    buffer = EpisodeBuffer(capacity, T, space["observation"].shape[0], space["desired_goal"].shape[0],
+                           agent.act_dim)
+    counters = {"epoch": 0, "env_steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0}
+    rows: list[dict] = []
+    state = run.load_checkpoint() if resume else None
+    if state is not None:
+        agent.load_state_dict(state["agent"])
+        buffer.load_state_dict(state["buffer"])
+        selector.load_state_dict(state["selector"])
+        rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        counters, rows = state["counters"], state["rows"]
+    run.write_config(config, counters["wall_s"], "running")
+    run.write_progress(rows)
+    start = time.perf_counter() - counters["wall_s"]
+    bar = tqdm(total=config.steps, initial=min(counters["env_steps"], config.steps), unit="step",
+               desc=f"{config.task} {config.critic}/{config.goals} seed {config.seed}",
+               disable=not progress_bar, dynamic_ncols=True)
+    while counters["env_steps"] < config.steps:
+        losses, reached = [], []
+        for _ in range(config.cycles_per_epoch):
+            seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(len(envs))]
+            choose = lambda desired: selector.behavior_goals(desired, buffer, agent, rng)  # noqa: E731
+            episodes = rollout(envs, task, agent, seeds, choose, rng)
+            for i, L in enumerate(episodes["length"]):
+                buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
+                                     episodes["actions"][i, :L], episodes["goals"][i],
+                                     episodes["desired"][i], bool(episodes["success"][i]))
+                agent.obs_norm.update(episodes["obs"][i, : L + 1])
+                agent.goal_norm.update(np.concatenate([episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]))
+            steps = int(episodes["length"].sum())
+            counters["env_steps"] += steps
+            counters["episodes"] += len(envs)
+            reached.extend(episodes["success"].tolist())
+            bar.update(steps)
+            for _ in range(config.updates_per_cycle):
+                batch = buffer.sample(config.batch_size, rng, config.relabel_prob, task)
+                losses.append(agent.update(batch))
+                counters["updates"] += 1
+        counters["epoch"] += 1
+        test_success = evaluate(test_envs, task, agent, config.seed)
+        counters["wall_s"] = time.perf_counter() - start
+        rows.append({
+            **{k: counters[k] for k in ("epoch", "env_steps", "episodes", "updates")},
+            "test_success": test_success,
+            "behavior_success": float(np.mean(reached)),
+            "critic_loss": float(np.mean([l["critic_loss"] for l in losses])) if losses else float("nan"),
+            "actor_loss": float(np.mean([l["actor_loss"] for l in losses])) if losses else float("nan"),
+            "wall_s": round(counters["wall_s"], 3),
+        })
+        run.save_checkpoint({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
+                             "selector": selector.state_dict(), "rng": rng.bit_generator.state,
+                             "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows})
+        run.write_progress(rows)
+        bar.set_postfix(test_success=f"{test_success:.2f}")
+    bar.close()
+    for env in envs + test_envs:
+        env.close()
+    run.write_config(config, counters["wall_s"], "finished")
+    return run
+
+
+def config_fields() -> list:
+    """The TrainConfig fields, for the command line."""
+    return list(fields(TrainConfig))

@@ -1,0 +1,80 @@
+import numpy as np
+import pytest
+
+from esm_lite.buffer import EpisodeBuffer
+from esm_lite.normalizer import Normalizer
+from esm_lite.tasks import get_task
+
+
+def fill(buffer, n_episodes, rng, lengths=None):
+    for k in range(n_episodes):
+        L = buffer.max_steps if lengths is None else lengths[k % len(lengths)]
+        ag = np.cumsum(rng.normal(scale=0.03, size=(L + 1, 3)), axis=0).astype(np.float32)
+        obs = np.concatenate([ag, np.full((L + 1, 1), k, np.float32)], axis=1)  # last column: episode id
+        buffer.store_episode(obs, ag, rng.uniform(-1, 1, (L, 2)), ag[-1] + 0.01, ag[-1], False)
+
+
+def test_relabelled_rewards_equal_environment_reward():
+    task = get_task("fetch-reach")
+    env = task.make_env()
+    rng = np.random.default_rng(0)
+    buffer = EpisodeBuffer(20, 10, 4, 3, 2)
+    fill(buffer, 20, rng)
+    batch = buffer.sample(512, rng, relabel_prob=0.8, task=task)
+    env_reward = env.unwrapped.compute_reward(batch["ag_next"], batch["goal"], {}) + 1.0
+    np.testing.assert_array_equal(batch["reward"], env_reward.astype(np.float32))
+    assert 0 < batch["reward"].mean() < 1
+
+
+def test_future_goals_come_from_same_episode_same_or_later_step():
+    rng = np.random.default_rng(1)
+    buffer = EpisodeBuffer(8, 12, 4, 3, 2)
+    fill(buffer, 8, rng, lengths=[3, 12, 7])
+    ep, t = buffer.sample_transitions(2000, rng)
+    future = buffer.future_steps(ep, t, rng)
+    assert np.all(future >= t + 1) and np.all(future <= buffer.length[ep])
+    # every allowed offset occurs, the last step included
+    assert (future == buffer.length[ep]).any() and (future == t + 1).any()
+    batch = buffer.sample(2000, rng, relabel_prob=1.0, task=get_task("fetch-reach"))
+    for e, step, goal in zip(batch["ep"], batch["t"], batch["goal"]):
+        matches = np.flatnonzero((buffer.ag[e, : buffer.length[e] + 1] == goal).all(axis=1))
+        assert matches.size and matches.max() >= step + 1
+
+
+def test_no_relabelling_keeps_behaviour_goal():
+    rng = np.random.default_rng(2)
+    buffer = EpisodeBuffer(4, 5, 4, 3, 2)
+    fill(buffer, 4, rng)
+    batch = buffer.sample(100, rng, relabel_prob=0.0, task=get_task("fetch-reach"))
+    np.testing.assert_array_equal(batch["goal"], buffer.behavior_goal[batch["ep"]])
+
+
+def test_wrap_around_overwrites_oldest_episode():
+    rng = np.random.default_rng(3)
+    buffer = EpisodeBuffer(3, 4, 4, 3, 2)
+    fill(buffer, 5, rng)  # episodes 0..4; 0 and 1 overwritten by 3 and 4
+    assert len(buffer) == 3 and buffer.n_added == 5
+    assert sorted(buffer.obs[:, 0, 3]) == [2.0, 3.0, 4.0]
+    ep, _ = buffer.sample_transitions(300, rng)
+    assert set(buffer.obs[ep, 0, 3]) == {2.0, 3.0, 4.0}
+
+
+def test_episodes_of_wrong_shape_are_refused():
+    buffer = EpisodeBuffer(2, 4, 4, 3, 2)
+    with pytest.raises(ValueError, match="one more observation"):
+        buffer.store_episode(np.zeros((4, 4)), np.zeros((4, 3)), np.zeros((4, 2)), np.zeros(3), np.zeros(3), False)
+    with pytest.raises(ValueError, match="empty"):
+        buffer.sample(4, np.random.default_rng(0), 0.8, get_task("fetch-reach"))
+
+
+def test_normalizer_matches_numpy():
+    rng = np.random.default_rng(4)
+    x = rng.normal(loc=3.0, scale=[0.5, 2.0, 10.0], size=(1000, 3))
+    norm = Normalizer(3, clip_range=5.0, eps=1e-2)
+    for chunk in np.array_split(x, 7):
+        norm.update(chunk)
+    np.testing.assert_allclose(norm.mean, x.mean(0), rtol=1e-10)
+    np.testing.assert_allclose(norm.std, x.std(0), rtol=1e-8)
+    expected = np.clip((x - x.mean(0)) / x.std(0), -5, 5)
+    np.testing.assert_allclose(norm.normalize(x), expected, atol=1e-5)
+    assert np.abs(norm.normalize(x * 100)).max() == pytest.approx(5.0)

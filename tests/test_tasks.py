@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from esm_lite.tasks import TASKS, get_task
+
+
+def test_unknown_task_lists_known_names():
+    with pytest.raises(ValueError, match="fetch-reach.*point-umaze|point-umaze.*fetch-reach"):
+        get_task("fetch-rech")
+
+
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_reward_matches_environment(name):
+    """The 0/1 reward equals the environment's own compute_reward (Fetch: -1/0 shifted by 1)."""
+    task = get_task(name)
+    env = task.make_env()
+    obs, _ = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    achieved = obs["desired_goal"] + rng.normal(scale=2 * task.distance_threshold, size=(64, obs["achieved_goal"].size))
+    desired = np.repeat(obs["desired_goal"][None], 64, axis=0)
+    ours = task.compute_reward(achieved, desired)
+    theirs = np.asarray(env.unwrapped.compute_reward(achieved, desired, {}), dtype=np.float32)
+    if name.startswith("fetch"):
+        theirs = theirs + 1.0
+    assert ours.shape == (64,) and set(np.unique(ours)) <= {0.0, 1.0}
+    np.testing.assert_array_equal(ours, theirs)
+    assert 0 < ours.sum() < 64  # both outcomes occur, so the comparison means something
+    env.close()
+
+
+@pytest.mark.parametrize("name", ["point-umaze", "point-medium", "point-large", "ant-umaze"])
+def test_mazes_have_fixed_start_and_far_goal(name):
+    task = get_task(name)
+    env = task.make_env()
+    starts, goals = [], []
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        starts.append(obs["achieved_goal"])
+        goals.append(obs["desired_goal"])
+    starts, goals = np.array(starts), np.array(goals)
+    spread = env.unwrapped.maze.maze_size_scaling  # reset noise stays within a cell
+    assert np.ptp(starts, axis=0).max() < spread and np.ptp(goals, axis=0).max() < spread
+    assert np.linalg.norm(starts.mean(0) - goals.mean(0)) > 2 * spread
+    env.close()
+
+
+def test_reward_shape_mismatch_is_refused():
+    with pytest.raises(ValueError, match="same shape"):
+        get_task("fetch-reach").compute_reward(np.zeros((4, 3)), np.zeros((4, 2)))

@@ -1,0 +1,130 @@
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import esm_lite.train as train_module
+from esm_lite.cli import main
+from esm_lite.config import TrainConfig
+from esm_lite.train import COLUMNS, read_progress, train
+
+TINY = dict(steps=300, cycles_per_epoch=1, updates_per_cycle=5, batch_size=32, hidden=16, layers=1)
+
+
+def tiny_config(task="fetch-reach", **kw):
+    return TrainConfig.for_task(task, **{**TINY, **kw})
+
+
+def rows_without_wall_clock(path):
+    return [{k: v for k, v in row.items() if k != "wall_s"} for row in read_progress(path)]
+
+
+def test_run_folder_holds_config_progress_and_checkpoint(tmp_path):
+    run = train(tiny_config(), tmp_path / "run", progress_bar=False)
+    record = json.loads(run.config_path.read_text())
+    assert record["settings"]["task"] == "fetch-reach" and record["seed"] == 0
+    assert record["status"] == "finished" and record["wall_s"] > 0
+    session = record["sessions"][0]
+    assert {"command", "commit", "machine", "started"} <= set(session)
+    with open(run.progress_path) as fh:
+        assert csv.DictReader(fh).fieldnames == COLUMNS
+    rows = read_progress(run.progress_path)
+    assert [r["epoch"] for r in rows] == [1, 2, 3]
+    assert [r["env_steps"] for r in rows] == [100, 200, 300]
+    assert [r["updates"] for r in rows] == [5, 10, 15]
+    assert all(0 <= r["test_success"] <= 1 for r in rows)
+    assert run.checkpoint_path.exists()
+
+
+@pytest.mark.parametrize("task", ["fetch-reach", "point-umaze"])
+def test_same_seed_same_progress(tmp_path, task):
+    kw = dict(steps=1200) if task == "point-umaze" else {}
+    a = train(tiny_config(task, **kw), tmp_path / "a", progress_bar=False)
+    b = train(tiny_config(task, **kw), tmp_path / "b", progress_bar=False)
+    c = train(tiny_config(task, seed=1, **kw), tmp_path / "c", progress_bar=False)
+    assert rows_without_wall_clock(a.progress_path) == rows_without_wall_clock(b.progress_path)
+    assert rows_without_wall_clock(a.progress_path) != rows_without_wall_clock(c.progress_path)
+
+
+def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, monkeypatch):
+    full = train(tiny_config(steps=500), tmp_path / "full", progress_bar=False)
+
+    real_evaluate, calls = train_module.evaluate, []
+
+    def crash_in_third_epoch(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # as if the machine went down mid-epoch
+        return real_evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "evaluate", crash_in_third_epoch)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_config(steps=500), tmp_path / "cut", progress_bar=False)
+    assert len(read_progress(tmp_path / "cut" / "progress.csv")) == 2
+    monkeypatch.setattr(train_module, "evaluate", real_evaluate)
+    resumed = train(tiny_config(steps=500), tmp_path / "cut", resume=True, progress_bar=False)
+    assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(full.progress_path)
+    assert len(json.loads(resumed.config_path.read_text())["sessions"]) == 2
+
+
+def test_resume_can_extend_the_budget(tmp_path):
+    train(tiny_config(steps=200), tmp_path / "run", progress_bar=False)
+    run = train(tiny_config(steps=400), tmp_path / "run", resume=True, progress_bar=False)
+    assert [r["env_steps"] for r in read_progress(run.progress_path)] == [100, 200, 300, 400]
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (dict(steps=0), "--steps must be >= 1"),
+    (dict(steps=-5), "--steps must be >= 1"),
+    (dict(relabel_prob=1.5), "--relabel-prob must be <= 1"),
+    (dict(gamma=1.0), "--gamma must be < 1"),
+    (dict(polyak=1.0), "--polyak must be < 1"),
+    (dict(batch_size=0), "--batch-size must be >= 1"),
+    (dict(n_test_episodes=3), "--n-test-episodes must be >= 10"),
+    (dict(critic="monolith"), "--critic must be one of"),
+    (dict(goals="curious"), "unknown --goals 'curious'; choose one of: her"),
+])
+def test_bad_settings_are_refused(overrides, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
+        TrainConfig.for_task("fetch-reach", **overrides)
+
+
+def test_unknown_task_is_refused():
+    with pytest.raises(ValueError, match="unknown task 'fetch'; choose one of: point-umaze"):
+        TrainConfig.for_task("fetch")
+
+
+def test_existing_run_needs_resume_and_same_settings(tmp_path):
+    train(tiny_config(steps=100), tmp_path / "run", progress_bar=False)
+    before = (tmp_path / "run" / "progress.csv").read_text()
+    with pytest.raises(ValueError, match="pass --resume to continue it, or choose another --out"):
+        train(tiny_config(steps=100), tmp_path / "run", progress_bar=False)
+    with pytest.raises(ValueError, match="only --steps may change on resume"):
+        train(tiny_config(steps=100, seed=4), tmp_path / "run", resume=True, progress_bar=False)
+    with pytest.raises(ValueError, match="drop --resume"):
+        train(tiny_config(steps=100), tmp_path / "nothing", resume=True, progress_bar=False)
+    assert (tmp_path / "run" / "progress.csv").read_text() == before
+
+
+def test_cli_trains_and_refuses_bad_input(tmp_path, capsys):
+    out = tmp_path / "cli"
+    args = ["train", "--task", "fetch-reach", "--critic", "uvfa", "--goals", "her", "--steps", "100",
+            "--seed", "2", "--cycles-per-epoch", "1", "--updates-per-cycle", "2", "--hidden", "16",
+            "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    assert f"results in {out}" in capsys.readouterr().out
+    assert json.loads((out / "config.json").read_text())["settings"]["seed"] == 2
+    assert main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["train", "--task", "nope", "--out", str(tmp_path / "x")]) == 2
+    assert "choose one of" in capsys.readouterr().err
+    assert main(["train", "--steps", "0", "--out", str(tmp_path / "y")]) == 2
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_agent_learns_something_on_fetch_reach(tmp_path):
+    """A short run must move test success above a random policy's (0 on FetchReach)."""
+    run = train(TrainConfig.for_task("fetch-reach", steps=2000, seed=0, updates_per_cycle=40),
+                tmp_path / "learn", progress_bar=False)
+    assert max(r["test_success"] for r in read_progress(run.progress_path)) >= 0.5
