@@ -50,8 +50,10 @@ def plot_eigenvectors(env: GridWorld, eigvals, eigvecs):
     """Leading eigenvectors of the SR on the grid; their sign changes fall on bottlenecks."""
     n = eigvecs.shape[1]
     fig, axes = plt.subplots(1, n, figsize=(2.6 * n, 2.8))
+    limit = np.abs(eigvecs).max()
     for i, ax in enumerate(np.atleast_1d(axes)):
-        _draw_grid(ax, env, eigvecs[:, i], f"eigenvector {i + 1} ({eigvals[i]:.1f})", cmap="coolwarm")
+        image = _draw_grid(ax, env, eigvecs[:, i], f"eigenvector {i + 1} ({eigvals[i]:.1f})", cmap="coolwarm")
+        image.set_clim(-limit, limit)
     fig.tight_layout()
     return fig
 
