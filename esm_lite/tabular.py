@@ -9,7 +9,7 @@ HER, ACHIEVED, OMEGA or ESM (Alg. 2 and 3).
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
