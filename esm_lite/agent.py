@@ -1,4 +1,5 @@
-"""DDPG for goal-conditioned tasks, with the UVFA critic of Fig. 1(a).
+"""DDPG for goal-conditioned tasks, with the UVFA critic of Fig. 1(a) or the
+goal-reaching successor critic of Fig. 1(c), Q(s, g, a) = psi(s, a)^T phi(., g) (Eq. (2)).
 
 Actor pi(s, g) and critic Q(s, g, a) read normalised observations and goals. The TD
 target treats reaching the goal as the end of the (relabelled) episode,
@@ -8,6 +9,19 @@ target treats reaching the goal as the end of the (relabelled) episode,
 so every return lies in [0, 1] (the reward is 1 once, at the step the goal is reached,
 Sec. III-A) and the target is clipped to that reachable range. Target networks follow
 the online ones by Polyak averaging after every update.
+
+The successor critic is trained as Alg. 1 lines 12-17: theta_1 (psi) and theta_2 (phi)
+take turns, each on its own minibatch, each step's gradient bounded in norm by
+``grad_clip`` (the paper's "constrained update"); the actor follows Eq. (5).
+
+Which state phi sees (``phi_state``; see PAPER_NOTES.md):
+- ``current``: Q(s, g, a) = psi(s, a)^T phi(s, g), computable anywhere, like a bilinear
+  value network; the bootstrap Q(s', g, a') uses phi(s', g).
+- ``next``: Q(s, g, a) = psi(s, a)^T phi(s', g), the paper's notation, computable only on
+  stored transitions (s, a, s'); the bootstrap Q(s', g, a') needs the state after s', and
+  uses the *stored* one, s'' (s' itself at the end of an episode). That s'' follows the
+  behaviour action taken at s', not a' = pi'(s', g): an off-policy bias the current-state
+  reading does not have. Acting never needs Q, so the rollout policy is unaffected.
 """
 from __future__ import annotations
 
@@ -48,9 +62,37 @@ class UVFACritic(nn.Module):
         self.net = mlp(obs_dim + goal_dim + act_dim, 1, hidden, layers)
         self.max_action = max_action
 
-    def forward(self, obs, goal, action):
+    def forward(self, obs, goal, action, phi_obs=None):
+        """Q(s, g, a); ``phi_obs`` is ignored (it exists for the successor critic)."""
         x = torch.cat([obs, goal, action / self.max_action], dim=-1)
         return self.net(x).squeeze(-1)
+
+
+class SuccessorCritic(nn.Module):
+    """Fig. 1(c), Eq. (2): Q(s, g, a) = psi(s, a)^T phi(s_phi, g).
+
+    ``psi_net`` (theta_1) maps (s, a) to the d-dimensional successor feature psi(s, a);
+    ``phi_net`` (theta_2) maps (s_phi, g) to the d-dimensional goal-reaching feature. Which
+    state s_phi is, the current or the next one, is the ``phi_state`` setting (DDPG).
+    """
+
+    def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, dim, max_action=1.0):
+        super().__init__()
+        self.psi_net = mlp(obs_dim + act_dim, dim, hidden, layers)
+        self.phi_net = mlp(obs_dim + goal_dim, dim, hidden, layers)
+        self.max_action = max_action
+
+    def psi(self, obs, action):
+        """The successor feature psi(s, a) of Eq. (1), shape (B, d)."""
+        return self.psi_net(torch.cat([obs, action / self.max_action], dim=-1))
+
+    def phi(self, obs, goal):
+        """The goal-reaching feature phi(s, g), shape (B, d)."""
+        return self.phi_net(torch.cat([obs, goal], dim=-1))
+
+    def forward(self, obs, goal, action, phi_obs):
+        """Q(s, g, a) = psi(s, a)^T phi(phi_obs, g), shape (B,)."""
+        return (self.psi(obs, action) * self.phi(phi_obs, goal)).sum(-1)
 
 
 class DDPG:
@@ -69,11 +111,26 @@ class DDPG:
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=s.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=s.critic_lr)
+        if self.successor:  # one optimiser per block, so each step moves only its block
+            self.psi_opt = torch.optim.Adam(self.critic.psi_net.parameters(), lr=s.critic_lr)
+            self.phi_opt = torch.optim.Adam(self.critic.phi_net.parameters(), lr=s.critic_lr)
+        else:
+            self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=s.critic_lr)
 
     def make_critic(self, obs_dim, goal_dim, act_dim) -> nn.Module:
         s = self.settings
+        if s.critic == "successor":
+            return SuccessorCritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, s.successor_dim, self.max_action)
         return UVFACritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, self.max_action)
+
+    @property
+    def successor(self) -> bool:
+        return self.settings.critic == "successor"
+
+    @property
+    def batches_per_update(self) -> int:
+        """Minibatches one update takes: the successor critic's two blocks use one each."""
+        return 2 if self.successor else 1
 
     # ----- acting -----------------------------------------------------------------
     def inputs(self, obs, goal):
@@ -94,46 +151,76 @@ class DDPG:
         use_random = rng.random(action.shape[0]) < s.random_eps
         return np.where(use_random[:, None], random_action, action).astype(np.float32)
 
-    def q_value(self, obs, goal, action=None) -> np.ndarray:
-        """Q(s, g, a), with a = pi(s, g) when no action is given."""
+    def q_value(self, obs, goal, action=None, phi_obs=None) -> np.ndarray:
+        """Q(s, g, a), with a = pi(s, g) when no action is given. For the successor critic
+        ``phi_obs`` is the state phi sees (default: ``obs``, the current-state reading)."""
         with torch.no_grad():
             o, g = self.inputs(obs, goal)
             a = self.actor(o, g) if action is None else torch.as_tensor(action, dtype=torch.float32)
-            return self.critic(o, g, a).numpy()
+            o_phi = o if phi_obs is None else torch.as_tensor(self.obs_norm.normalize(phi_obs))
+            return self.critic(o, g, a, o_phi).numpy()
 
     # ----- learning ---------------------------------------------------------------
+    def phi_inputs(self, batch: dict) -> tuple:
+        """Normalised states phi sees in Q(s, .) and in the bootstrap Q(s', .), by ``phi_state``."""
+        if self.successor and self.settings.phi_state == "next":
+            keys = ("next_obs", "next2_obs")
+        else:
+            keys = ("obs", "next_obs")
+        return tuple(torch.as_tensor(self.obs_norm.normalize(batch[k])) for k in keys)
+
     def td_target(self, batch: dict) -> torch.Tensor:
-        """y = r + gamma (1 - r) Q'(s', g, pi'(s', g)), clipped to the return range [0, 1]."""
+        """y = r + gamma (1 - r) Q'(s', g, pi'(s', g)), clipped to the return range [0, 1] (Eq. (3))."""
         with torch.no_grad():
             o2, g = self.inputs(batch["next_obs"], batch["goal"])
-            q_next = self.critic_target(o2, g, self.actor_target(o2, g))
+            q_next = self.critic_target(o2, g, self.actor_target(o2, g), self.phi_inputs(batch)[1])
             r = torch.as_tensor(batch["reward"])
             return (r + self.settings.gamma * (1.0 - r) * q_next).clamp(0.0, 1.0)
 
     def critic_loss(self, batch: dict) -> torch.Tensor:
+        """Squared TD error of Eq. (3)."""
         o, g = self.inputs(batch["obs"], batch["goal"])
-        q = self.critic(o, g, torch.as_tensor(batch["action"]))
+        q = self.critic(o, g, torch.as_tensor(batch["action"]), self.phi_inputs(batch)[0])
         return ((q - self.td_target(batch)) ** 2).mean()
 
     def actor_loss(self, batch: dict) -> torch.Tensor:
-        """-Q(s, g, pi(s, g)) plus the action L2 penalty (Eq. (5) for either critic)."""
+        """-Q(s, g, pi(s, g)) plus the action L2 penalty: Eq. (5) for either critic."""
         o, g = self.inputs(batch["obs"], batch["goal"])
         action = self.actor(o, g)
         penalty = self.settings.action_l2 * ((action / self.max_action) ** 2).mean()
-        return -self.critic(o, g, action).mean() + penalty
+        return -self.critic(o, g, action, self.phi_inputs(batch)[0]).mean() + penalty
 
-    def update(self, batch: dict) -> dict:
-        """One critic step and one actor step on a minibatch, then the target update."""
-        critic_loss = self.critic_loss(batch)
-        self.critic_opt.zero_grad()
-        critic_loss.backward()
-        self.critic_opt.step()
-        actor_loss = self.actor_loss(batch)
+    def block_step(self, block: str, batch: dict) -> float:
+        """One constrained step of one successor block ("psi": theta_1, "phi": theta_2) on the
+        TD error of Eq. (3), its gradient clipped to norm ``grad_clip``; returns the loss."""
+        net, opt = {"psi": (self.critic.psi_net, self.psi_opt), "phi": (self.critic.phi_net, self.phi_opt)}[block]
+        loss = self.critic_loss(batch)
+        self.critic.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), self.settings.grad_clip)
+        opt.step()
+        return loss.item()
+
+    def update(self, *batches: dict) -> dict:
+        """One update, then the target update. UVFA: a critic step and an actor step on one
+        minibatch. Successor (Alg. 1 lines 11-17): a psi step on the first minibatch, a phi
+        step on the second, then the actor step (Eq. (5)) on the first."""
+        if len(batches) != self.batches_per_update:
+            raise ValueError(f"this critic updates on {self.batches_per_update} minibatches, got {len(batches)}")
+        if self.successor:
+            critic_loss = (self.block_step("psi", batches[0]) + self.block_step("phi", batches[1])) / 2
+        else:
+            loss = self.critic_loss(batches[0])
+            self.critic_opt.zero_grad()
+            loss.backward()
+            self.critic_opt.step()
+            critic_loss = loss.item()
+        actor_loss = self.actor_loss(batches[0])
         self.actor_opt.zero_grad()
         actor_loss.backward()
         self.actor_opt.step()
         self.update_targets()
-        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item()}
+        return {"critic_loss": critic_loss, "actor_loss": actor_loss.item()}
 
     def update_targets(self) -> None:
         """Polyak averaging: target <- polyak * target + (1 - polyak) * online."""
@@ -144,7 +231,8 @@ class DDPG:
 
     # ----- checkpoints ------------------------------------------------------------
     def state_dict(self) -> dict:
-        names = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
+        names = ("actor", "critic", "actor_target", "critic_target", "actor_opt")
+        names += ("psi_opt", "phi_opt") if self.successor else ("critic_opt",)
         state = {k: getattr(self, k).state_dict() for k in names}
         state.update(obs_norm=self.obs_norm.state_dict(), goal_norm=self.goal_norm.state_dict())
         return state

@@ -79,6 +79,7 @@ class EpisodeBuffer:
         return {
             "obs": self.obs[ep, t],
             "next_obs": self.obs[ep, t + 1],
+            "next2_obs": self.obs[ep, np.minimum(t + 2, self.length[ep])],  # s'', or s' at the end
             "action": self.actions[ep, t],
             "goal": goal,
             "ag_next": ag_next,

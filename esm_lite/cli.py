@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from .config import TrainConfig, _flag
+from .figures import DATA, FIGURES, save
 from .train import config_fields, train
 
 RUN_IDENTITY = ("task", "critic", "goals", "steps", "seed")
@@ -29,11 +30,35 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m esm_lite", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_train_options(sub.add_parser("train", help="train one agent (Alg. 1) into a run folder"))
+    fig = sub.add_parser("figure", help="draw a figure of the paper from the runs stored in data/")
+    fig.add_argument("name", help="which figure: " + ", ".join(FIGURES))
+    fig.add_argument("--task", default=None, help="the task, for figures drawn per task")
+    fig.add_argument("--data", default=str(DATA), help="folder of stored runs (default: the repository's data/)")
+    fig.add_argument("--out", default=None, help="PNG path (default: figures/NAME[-TASK].png)")
     return parser
+
+
+def draw_figure(args) -> int:
+    if args.name not in FIGURES:
+        print(f"error: unknown figure {args.name!r}; choose one of: {', '.join(FIGURES)}", file=sys.stderr)
+        return 2
+    kwargs = {"data": args.data}
+    if args.task:
+        kwargs["tasks" if args.name == "fig3" else "task"] = (args.task,) if args.name == "fig3" else args.task
+    try:
+        figure = FIGURES[args.name](**kwargs)
+    except (FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out = args.out or f"figures/{args.name}{'-' + args.task if args.task else ''}.png"
+    print(f"figure written to {save(figure, out)}")
+    return 0
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "figure":
+        return draw_figure(args)
     if args.command == "train":
         settings = {f.name: getattr(args, f.name) for f in config_fields()}
         task = settings.pop("task") or TrainConfig.task

@@ -171,8 +171,6 @@ def make_agent(config: TrainConfig, env) -> DDPG:
     space = env.observation_space
     obs_dim, goal_dim = space["observation"].shape[0], space["desired_goal"].shape[0]
     act_dim, max_action = env.action_space.shape[0], float(env.action_space.high[0])
-    if config.critic != "uvfa":
-        raise ValueError(f"critic {config.critic!r} is not available yet; use --critic uvfa")
     return DDPG(obs_dim, goal_dim, act_dim, config, max_action)
 
 
@@ -237,8 +235,9 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
             reached.extend(episodes["success"].tolist())
             bar.update(steps)
             for _ in range(config.updates_per_cycle):
-                batch = buffer.sample(config.batch_size, rng, config.relabel_prob, task)
-                losses.append(agent.update(batch))
+                batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task)
+                           for _ in range(agent.batches_per_update)]
+                losses.append(agent.update(*batches))
                 counters["updates"] += 1
         counters["epoch"] += 1
         test_success = evaluate(test_envs, task, agent, config.seed)

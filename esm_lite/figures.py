@@ -1,0 +1,99 @@
+"""Figures drawn from stored runs under ``data/``, one function per figure.
+
+Runs are stored as ``data/FIGURE/TASK/VARIANT/seedK/progress.csv`` (the run format of
+``esm_lite.train``). Curves are drawn as the median over seeds with the 25th-75th
+percentile band, as in the paper; seeds are aligned on the ``env_steps`` grid of the
+shortest run so no seed is extrapolated.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .train import read_progress  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+LABELS = {"uvfa": "UVFA critic", "successor": "successor Q-net (ours)", "her": "HER",
+          "achieved": "ACHIEVED", "omega": "OMEGA", "esm": "ESM"}
+
+
+def load_curves(folder: str | Path, column: str = "test_success") -> dict:
+    """{variant: (env_steps (T,), values (seeds, T), n_seeds)} from ``folder/VARIANT/seed*/``."""
+    folder = Path(folder)
+    curves = {}
+    for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
+        runs = [read_progress(p) for p in sorted(variant.glob("seed*/progress.csv"))]
+        runs = [r for r in runs if r]
+        if not runs:
+            continue
+        n = min(len(r) for r in runs)
+        steps = np.array([row["env_steps"] for row in runs[0][:n]])
+        values = np.array([[row[column] for row in r[:n]] for r in runs])
+        curves[variant.name] = (steps, values, len(runs))
+    if not curves:
+        raise FileNotFoundError(f"no runs under {folder}/VARIANT/seed*/progress.csv; train them first "
+                                "(see README.md) or check the path")
+    return curves
+
+
+def steps_to(steps: np.ndarray, values: np.ndarray, level: float) -> float | None:
+    """First env-step count at which the median over seeds reaches ``level`` (None if never)."""
+    median = np.median(values, axis=0)
+    hit = np.flatnonzero(median >= level)
+    return float(steps[hit[0]]) if hit.size else None
+
+
+def plot_median_band(ax, curves: dict, ylabel: str) -> None:
+    """Median line and 25th-75th percentile band of every variant on one axis."""
+    for name, (steps, values, n_seeds) in curves.items():
+        median = np.median(values, axis=0)
+        lo, hi = np.percentile(values, [25, 75], axis=0)
+        line, = ax.plot(steps, median, label=f"{LABELS.get(name, name)} ({n_seeds} seeds)")
+        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+
+
+def budget(curves: dict) -> int:
+    return int(max(steps[-1] for steps, _, _ in curves.values()))
+
+
+def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place")):
+    """Fig. 3, lite: test success of the successor Q-net against the UVFA critic, both with
+    HER and desired behaviour goals, from ``data/fig3/TASK/CRITIC/seedK/``."""
+    present = [t for t in tasks if (Path(data) / "fig3" / t).is_dir()]
+    if not present:
+        raise FileNotFoundError(f"no Fig. 3 runs under {Path(data) / 'fig3'}; see README.md for the commands")
+    fig, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4), squeeze=False)
+    for ax, task in zip(axes[0], present):
+        curves = load_curves(Path(data) / "fig3" / task)
+        plot_median_band(ax, curves, "test success rate")
+        ax.set_title(f"{task}: median, 25-75th pct; budget {budget(curves):,} steps")
+    fig.suptitle("Fig. 3 (lite): successor Q-net vs UVFA critic, HER")
+    fig.tight_layout()
+    return fig
+
+
+FIGURES = {"fig3": fig3}
+
+
+def save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def provenance(run_dir: str | Path) -> dict:
+    """The settings and sessions (command, commit, machine) stored with a run."""
+    return json.loads((Path(run_dir) / "config.json").read_text())
