@@ -74,21 +74,30 @@ class SuccessorCritic(nn.Module):
     ``psi_net`` (theta_1) maps (s, a) to the d-dimensional successor feature psi(s, a);
     ``phi_net`` (theta_2) maps (s_phi, g) to the d-dimensional goal-reaching feature. Which
     state s_phi is, the current or the next one, is the ``phi_state`` setting (DDPG).
+
+    The decomposition is not unique (psi * c, phi / c give the same Q; Sec. V-B), and the
+    raw inner product diverged under TD here (benchmarks/successor_stability.py). With
+    ``unit_features`` both heads are projected onto the unit sphere, so Q is a cosine in
+    [-1, 1] and the scale freedom is gone.
     """
 
-    def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, dim, max_action=1.0):
+    def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, dim, max_action=1.0,
+                 unit_features=True):
         super().__init__()
         self.psi_net = mlp(obs_dim + act_dim, dim, hidden, layers)
         self.phi_net = mlp(obs_dim + goal_dim, dim, hidden, layers)
-        self.max_action = max_action
+        self.max_action, self.unit_features = max_action, unit_features
+
+    def _head(self, x):
+        return nn.functional.normalize(x, dim=-1) if self.unit_features else x
 
     def psi(self, obs, action):
         """The successor feature psi(s, a) of Eq. (1), shape (B, d)."""
-        return self.psi_net(torch.cat([obs, action / self.max_action], dim=-1))
+        return self._head(self.psi_net(torch.cat([obs, action / self.max_action], dim=-1)))
 
     def phi(self, obs, goal):
         """The goal-reaching feature phi(s, g), shape (B, d)."""
-        return self.phi_net(torch.cat([obs, goal], dim=-1))
+        return self._head(self.phi_net(torch.cat([obs, goal], dim=-1)))
 
     def forward(self, obs, goal, action, phi_obs):
         """Q(s, g, a) = psi(s, a)^T phi(phi_obs, g), shape (B,)."""
@@ -120,7 +129,8 @@ class DDPG:
     def make_critic(self, obs_dim, goal_dim, act_dim) -> nn.Module:
         s = self.settings
         if s.critic == "successor":
-            return SuccessorCritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, s.successor_dim, self.max_action)
+            return SuccessorCritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, s.successor_dim,
+                                   self.max_action, bool(s.unit_features))
         return UVFACritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, self.max_action)
 
     @property

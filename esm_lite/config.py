@@ -39,6 +39,7 @@ class TrainConfig:
     random_eps: float = _f(0.3, "probability of a uniformly random exploration action (Table II)", low=0.0, high=1.0)
     successor_dim: int = _f(64, "d, the output size of psi and phi in the successor critic (Eq. (2))", low=1)
     phi_state: str = _f("current", "which state phi sees in the successor critic: current, or next (the paper's notation); see agent.py", choices=("current", "next"))
+    unit_features: int = _f(1, "1: psi and phi on the unit sphere, Q a cosine (stable); 0: the raw inner product (diverged here)", choices=(0, 1))
     grad_clip: float = _f(1.0, "norm bound of each successor block's one-step gradient (the constrained update, Sec. V-B)", low=0.0, low_open=True)
     n_test_episodes: int = _f(10, "deterministic evaluation episodes on desired goals after each epoch", low=10)
     torch_threads: int = _f(1, "torch CPU threads (results are reproducible for a fixed value)", low=1)
