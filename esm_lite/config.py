@@ -41,6 +41,11 @@ class TrainConfig:
     phi_state: str = _f("current", "which state phi sees in the successor critic: current, or next (the paper's notation); see agent.py", choices=("current", "next"))
     unit_features: int = _f(1, "1: psi and phi on the unit sphere, Q a cosine (stable); 0: the raw inner product (diverged here)", choices=(0, 1))
     grad_clip: float = _f(1.0, "norm bound of each successor block's one-step gradient (the constrained update, Sec. V-B)", low=0.0, low_open=True)
+    n: int = _f(128, "ESM: transitions sampled for the similarity matrix F (Alg. 2 line 1; Table I scope 32-256)", low=1)
+    k: int = _f(16, "ESM: size of the diverse transition set U (Alg. 2 line 6; Table I scope 8-32)", low=1)
+    k_g: int = _f(4, "ESM: behaviour goals kept per selection (Eq. (6); Table I scope 2-16)", low=1)
+    n_g: int = _f(256, "ESM/OMEGA: achieved goals sampled as candidates (Alg. 2 line 7)", low=1)
+    selector_warmup: int = _f(10, "episodes in the buffer before a selector leaves the desired goals (Alg. 3 line 4)", low=0)
     n_test_episodes: int = _f(10, "deterministic evaluation episodes on desired goals after each epoch", low=10)
     torch_threads: int = _f(1, "torch CPU threads (results are reproducible for a fixed value)", low=1)
 
@@ -74,6 +79,10 @@ class TrainConfig:
                 raise ValueError(f"--{_flag(f.name)} must be {'>' if m.get('low_open') else '>='} {m['low']}, got {value}")
             if "high" in m and (value > m["high"] or (m.get("high_open") and value == m["high"])):
                 raise ValueError(f"--{_flag(f.name)} must be {'<' if m.get('high_open') else '<='} {m['high']}, got {value}")
+        if self.k > self.n:
+            raise ValueError(f"--k ({self.k}) must not exceed --n ({self.n}): U is a subset of the n sampled transitions")
+        if self.k_g > self.n_g:
+            raise ValueError(f"--k-g ({self.k_g}) must not exceed --n-g ({self.n_g}): the goals are chosen among n_g candidates")
 
     def to_dict(self) -> dict:
         return asdict(self)

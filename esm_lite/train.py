@@ -8,8 +8,10 @@
         deterministic evaluation on desired goals
 
 A run lives in one folder: ``config.json`` (settings, seed, commit, machine, command),
-``progress.csv`` (a row per epoch, written as it ends) and ``checkpoint.pt`` (everything
-needed to continue, rewritten after every epoch). ``resume=True`` continues from the
+``progress.csv`` (a row per epoch, written as it ends), ``rollouts.csv`` (a row per
+training rollout: its behaviour goal, desired goal and whether it reached the behaviour
+goal, for Fig. 4) and ``checkpoint.pt`` (everything needed to continue, rewritten after
+every epoch). ``resume=True`` continues from the
 checkpoint; environment resets are seeded by episode number, so a resumed run gives the
 same rows as an uninterrupted one.
 """
@@ -105,6 +107,7 @@ class Run:
         self.config_path = self.dir / "config.json"
         self.progress_path = self.dir / "progress.csv"
         self.checkpoint_path = self.dir / "checkpoint.pt"
+        self.rollouts_path = self.dir / "rollouts.csv"
 
     def exists(self) -> bool:
         return self.config_path.exists()
@@ -143,6 +146,25 @@ class Run:
             writer.writerows(rows)
         os.replace(tmp, self.progress_path)
 
+    def append_rollouts(self, rows: list[dict]) -> None:
+        """Add rows to rollouts.csv (header first if new)."""
+        new = not self.rollouts_path.exists()
+        with open(self.rollouts_path, "a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            if new:
+                writer.writeheader()
+            writer.writerows(rows)
+
+    def truncate_rollouts(self, n_episodes: int) -> None:
+        """Keep the rows of the first ``n_episodes`` rollouts (those the checkpoint holds)."""
+        if not self.rollouts_path.exists():
+            return
+        with open(self.rollouts_path, newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if int(r["episode"]) < n_episodes]
+        self.rollouts_path.unlink()
+        if rows:
+            self.append_rollouts(rows)
+
     def save_checkpoint(self, state: dict) -> None:
         tmp = self.checkpoint_path.with_suffix(".pt.tmp")
         torch.save(state, tmp)
@@ -172,6 +194,19 @@ def make_agent(config: TrainConfig, env) -> DDPG:
     obs_dim, goal_dim = space["observation"].shape[0], space["desired_goal"].shape[0]
     act_dim, max_action = env.action_space.shape[0], float(env.action_space.high[0])
     return DDPG(obs_dim, goal_dim, act_dim, config, max_action)
+
+
+def rollout_records(epoch: int, first_episode: int, episodes: dict) -> list[dict]:
+    """One row per rollout: its number, epoch, length, whether it reached its behaviour
+    goal, the behaviour goal (bg_*) and the desired goal (dg_*)."""
+    rows = []
+    for i, (goal, desired) in enumerate(zip(episodes["goals"], episodes["desired"])):
+        row = {"episode": first_episode + i, "epoch": epoch, "length": int(episodes["length"][i]),
+               "reached": int(episodes["success"][i])}
+        row.update({f"bg_{j}": round(float(x), 5) for j, x in enumerate(goal)})
+        row.update({f"dg_{j}": round(float(x), 5) for j, x in enumerate(desired)})
+        rows.append(row)
+    return rows
 
 
 def evaluate(test_envs, task: Task, agent: DDPG, seed: int) -> float:
@@ -213,12 +248,13 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
         counters, rows = state["counters"], state["rows"]
     run.write_config(config, counters["wall_s"], "running")
     run.write_progress(rows)
+    run.truncate_rollouts(counters["episodes"])
     start = time.perf_counter() - counters["wall_s"]
     bar = tqdm(total=config.steps, initial=min(counters["env_steps"], config.steps), unit="step",
                desc=f"{config.task} {config.critic}/{config.goals} seed {config.seed}",
                disable=not progress_bar, dynamic_ncols=True)
     while counters["env_steps"] < config.steps:
-        losses, reached = [], []
+        losses, reached, rollout_rows = [], [], []
         for _ in range(config.cycles_per_epoch):
             seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(len(envs))]
             choose = lambda desired: selector.behavior_goals(desired, buffer, agent, rng)  # noqa: E731
@@ -229,6 +265,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
                                      episodes["desired"][i], bool(episodes["success"][i]))
                 agent.obs_norm.update(episodes["obs"][i, : L + 1])
                 agent.goal_norm.update(np.concatenate([episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]))
+            rollout_rows += rollout_records(counters["epoch"] + 1, counters["episodes"], episodes)
             steps = int(episodes["length"].sum())
             counters["env_steps"] += steps
             counters["episodes"] += len(envs)
@@ -254,6 +291,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
                              "selector": selector.state_dict(), "rng": rng.bit_generator.state,
                              "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows})
         run.write_progress(rows)
+        run.append_rollouts(rollout_rows)
         bar.set_postfix(test_success=f"{test_success:.2f}")
     bar.close()
     for env in envs + test_envs:

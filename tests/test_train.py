@@ -84,6 +84,10 @@ def test_resume_can_extend_the_budget(tmp_path):
     (dict(n_test_episodes=3), "--n-test-episodes must be >= 10"),
     (dict(critic="monolith"), "--critic must be one of"),
     (dict(goals="curious"), "unknown --goals 'curious'; choose one of: her"),
+    (dict(k=40, n=32), "--k (40) must not exceed --n (32)"),
+    (dict(k_g=8, n_g=4), "--k-g (8) must not exceed --n-g (4)"),
+    (dict(k=0), "--k must be >= 1"),
+    (dict(phi_state="later"), "--phi-state must be one of current, next"),
 ])
 def test_bad_settings_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
@@ -128,3 +132,28 @@ def test_agent_learns_something_on_fetch_reach(tmp_path):
     run = train(TrainConfig.for_task("fetch-reach", steps=2000, seed=0, updates_per_cycle=40),
                 tmp_path / "learn", progress_bar=False)
     assert max(r["test_success"] for r in read_progress(run.progress_path)) >= 0.5
+
+
+def test_rollouts_csv_records_every_rollout_and_survives_resume(tmp_path, monkeypatch):
+    full = train(tiny_config(steps=300), tmp_path / "full", progress_bar=False)
+    with open(full.rollouts_path) as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["episode"]) for r in rows] == list(range(6))
+    assert {"bg_0", "bg_1", "bg_2", "dg_0", "reached", "length", "epoch"} <= set(rows[0])
+    # HER: the behaviour goal is the desired goal
+    assert all(r["bg_0"] == r["dg_0"] for r in rows)
+
+    real_evaluate, calls = train_module.evaluate, []
+
+    def crash(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real_evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "evaluate", crash)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_config(steps=300), tmp_path / "cut", progress_bar=False)
+    monkeypatch.setattr(train_module, "evaluate", real_evaluate)
+    resumed = train(tiny_config(steps=300), tmp_path / "cut", resume=True, progress_bar=False)
+    assert resumed.rollouts_path.read_text() == full.rollouts_path.read_text()
