@@ -1,5 +1,6 @@
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -90,7 +91,7 @@ def test_resume_can_extend_the_budget(tmp_path):
     (dict(phi_state="later"), "--phi-state must be one of current, next"),
 ])
 def test_bad_settings_are_refused(overrides, message):
-    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
+    with pytest.raises(ValueError, match=re.escape(message)):
         TrainConfig.for_task("fetch-reach", **overrides)
 
 
