@@ -1,0 +1,89 @@
+"""The goal-reaching successor Q-net up close (notebook 02): exercise reference solutions
+and helpers to look inside a trained critic.
+
+- ``successor_q``       Eq. (2) from the two heads: Q = psi(s, a)^T phi(s_phi, g)
+- ``bootstrap_target``  the TD target of Eq. (3) for either reading of phi, from the heads
+- ``load_run``          config, agent and replay buffer of a stored run (its checkpoint)
+- ``psi_similarity``    cosine similarities of psi over a batch of transitions (Sec. IV-B)
+- ``goal_grid``         goals on a square grid in a horizontal plane
+- ``phi_over_goals``    phi(s, g) for one state and many goals
+
+The agent's own versions (``SuccessorCritic.forward``, ``DDPG.td_target``,
+``DDPG.block_step``) are what training uses; the notebook checks these against them.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .buffer import EpisodeBuffer
+from .config import TrainConfig
+from .matching import similarity_matrix
+from .tasks import get_task
+from .train import Run, make_agent
+
+
+def successor_q(critic, obs, goal, action, phi_obs) -> torch.Tensor:
+    """Eq. (2): Q(s, g, a) = sum_k psi_k(s, a) phi_k(s_phi, g), shape (B,)."""
+    return (critic.psi(obs, action) * critic.phi(phi_obs, goal)).sum(dim=-1)
+
+
+def bootstrap_target(agent, batch: dict, phi_state: str) -> torch.Tensor:
+    """Eq. (3)'s target y = r + gamma (1 - r) psi'(s', a')^T phi'(x, g), a' = pi'(s', g), clipped
+    to [0, 1]; x = s' for the current-state reading, x = s'' (stored) for the next-state one."""
+    if phi_state not in ("current", "next"):
+        raise ValueError(f"phi_state must be 'current' or 'next', got {phi_state!r}")
+    x_key = "next_obs" if phi_state == "current" else "next2_obs"
+    with torch.no_grad():
+        o2, g = agent.inputs(batch["next_obs"], batch["goal"])
+        x = torch.as_tensor(agent.obs_norm.normalize(batch[x_key]))
+        q_next = successor_q(agent.critic_target, o2, g, agent.actor_target(o2, g), x)
+        r = torch.as_tensor(batch["reward"])
+        return (r + agent.settings.gamma * (1.0 - r) * q_next).clamp(0.0, 1.0)
+
+
+def load_run(run_dir: str | Path):
+    """(config, agent, buffer) of the run in ``run_dir``, as its last checkpoint left them."""
+    run = Run(run_dir)
+    state = run.load_checkpoint()
+    if state is None:
+        raise ValueError(f"no checkpoint.pt in {run.dir}: train the run first (checkpoints are not committed)")
+    config = TrainConfig.for_task(**json.loads(run.config_path.read_text())["settings"])
+    env = get_task(config.task).make_env()
+    agent = make_agent(config, env)
+    agent.load_state_dict(state["agent"])
+    space = env.observation_space
+    buffer = EpisodeBuffer(state["buffer"]["n_stored"], env.spec.max_episode_steps,
+                           space["observation"].shape[0], space["desired_goal"].shape[0], agent.act_dim)
+    buffer.load_state_dict(state["buffer"])
+    env.close()
+    return config, agent, buffer
+
+
+def psi_similarity(agent, batch: dict) -> np.ndarray:
+    """F_ij = cosine(psi(s_i, a_i), psi(s_j, a_j)) over the batch's transitions, (B, B) (Sec. IV-B)."""
+    with torch.no_grad():
+        o = torch.as_tensor(agent.obs_norm.normalize(batch["obs"]))
+        psi = agent.critic.psi(o, torch.as_tensor(batch["action"])).numpy()
+    return similarity_matrix(psi)
+
+
+def goal_grid(center, half_width: float, n: int) -> np.ndarray:
+    """n x n goals on a square of side 2 half_width around ``center`` (x, y), at its height z; (n*n, 3)."""
+    center = np.asarray(center, dtype=np.float32)
+    if center.shape != (3,) or n < 2 or half_width <= 0:
+        raise ValueError(f"goal_grid needs a 3-D center, n >= 2 and half_width > 0; got {center.shape}, {n}, {half_width}")
+    axis = np.linspace(-half_width, half_width, n, dtype=np.float32)
+    xs, ys = np.meshgrid(center[0] + axis, center[1] + axis, indexing="xy")
+    return np.stack([xs.ravel(), ys.ravel(), np.full(n * n, center[2], np.float32)], axis=1)
+
+
+def phi_over_goals(agent, obs, goals) -> np.ndarray:
+    """phi(s, g_j) for one state ``obs`` (obs_dim,) and goals (n_g, goal_dim): (n_g, d)."""
+    goals = np.asarray(goals, dtype=np.float32)
+    obs = np.repeat(np.asarray(obs, dtype=np.float32)[None], len(goals), axis=0)
+    with torch.no_grad():
+        return agent.critic.phi(*agent.inputs(obs, goals)).numpy()
