@@ -104,7 +104,10 @@ def _fetch(env_id: str, description: str, **train_defaults) -> dict:
     )
 
 
-_MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, updates_per_cycle=50)
+# Measured on point-umaze, seed 0: with action_l2 = 1 the 0/1 returns (Q <= 1) are too small
+# against the action penalty and the policy barely moves (0.0 test success at 100k steps);
+# with 0.01 it reaches 1.0 at about 17k steps.
+_MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, updates_per_cycle=200, hidden=64, action_l2=0.01)
 
 TASKS: dict[str, Task] = {
     name: Task(name=name, **spec)
