@@ -81,6 +81,9 @@ class TrainConfig:
                 raise ValueError(f"--{_flag(f.name)} must be {'<' if m.get('high_open') else '<='} {m['high']}, got {value}")
         if self.k > self.n:
             raise ValueError(f"--k ({self.k}) must not exceed --n ({self.n}): U is a subset of the n sampled transitions")
+        if self.goals == "esm" and self.critic != "successor":
+            raise ValueError("--goals esm scores goals with psi and phi of the successor critic: "
+                             "use it with --critic successor")
         if self.k_g > self.n_g:
             raise ValueError(f"--k-g ({self.k_g}) must not exceed --n-g ({self.n_g}): the goals are chosen among n_g candidates")
 
