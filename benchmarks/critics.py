@@ -10,7 +10,7 @@ Runs, all HER with desired behaviour goals, task defaults otherwise, ``--steps``
 - fetch-push:  ``successor-current`` and ``successor-next``.
 
 The report gives, per run, the env steps at which test success first reaches 0.8 and 0.9,
-the final and best success, the last critic loss and the wall-clock stored in config.json;
+the final and best success, the last critic loss and the run's wall-clock (training and evaluation);
 per variant, the median curve with its 25th-75th percentiles and whether every seed reached
 0.9 within the budget.
 """
@@ -72,21 +72,23 @@ def report(folder: Path, steps: int) -> None:
                     continue
                 hit = [first_reach(rows, level) for level in LEVELS]
                 reached.append(hit[1] is not None and hit[1] <= steps)
-                wall = json.loads((run / "config.json").read_text())["wall_s"]
+                status = json.loads((run / "config.json").read_text())["status"]
                 print(task, variant, run.name, *[h if h is not None else "never" for h in hit],
                       f"{rows[-1]['test_success']:.2f}", f"{max(r['test_success'] for r in rows):.2f}",
-                      f"{rows[-1]['critic_loss']:.2e}", f"{wall:.0f}")
+                      f"{rows[-1]['critic_loss']:.2e}", f"{rows[-1]['wall_s']:.0f}",
+                      "" if status == "finished" else f"({status}, {int(rows[-1]['env_steps'])} steps so far)")
             if reached:
                 print(f"  -> {task} {variant}: {sum(reached)}/{len(reached)} seeds reach 0.9 within {steps:,} steps")
     print("\n# median test success [25th, 75th percentile] per epoch")
-    for task in VARIANTS:
-        for variant, (x, values, n) in load_curves(folder / task).items():
+    curves = {task: load_curves(folder / task) for task in VARIANTS if (folder / task).is_dir()}
+    for task in curves:
+        for variant, (x, values, n) in curves[task].items():
             lo, med, hi = np.percentile(values, [25, 50, 75], axis=0)
             cells = " ".join(f"{int(s)}:{m:.2f}[{a:.2f},{b:.2f}]" for s, m, a, b in zip(x, med, lo, hi))
             print(f"{task} {variant} ({n} seeds) {cells}")
-    fig, axes = plt.subplots(1, len(VARIANTS), figsize=(11, 4))
-    for ax, task in zip(axes, VARIANTS):
-        plot_median_band(ax, load_curves(folder / task), "test success rate")
+    fig, axes = plt.subplots(1, len(curves), figsize=(5.5 * len(curves), 4), squeeze=False)
+    for ax, task in zip(axes[0], curves):
+        plot_median_band(ax, curves[task], "test success rate")
         ax.set_title(f"{task}: median, 25-75th pct")
     fig.suptitle(f"critic benchmark, HER, {steps:,} env steps per run")
     fig.tight_layout()
