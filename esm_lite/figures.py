@@ -83,7 +83,67 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place")):
     return fig
 
 
-FIGURES = {"fig3": fig3}
+METHODS = {"her": "HER (UVFA)", "achieved": "ACHIEVED (UVFA)", "omega": "OMEGA (UVFA)",
+           "esm": "ESM (successor)", "her-successor": "HER (successor)",
+           "achieved-successor": "ACHIEVED (successor)", "omega-successor": "OMEGA (successor)"}
+FIG2_TASK = "point-medium"
+
+
+def curves_on_step_grid(folder: str | Path, column: str = "test_success", points: int = 60) -> dict:
+    """{method: (env_steps (points,), values (seeds, points), n_seeds)} from
+    ``folder/METHOD/seed*/progress.csv``, every seed read on one env-step grid.
+
+    On the mazes an epoch has as many env steps as its rollouts took (a rollout ends at its
+    behaviour goal), so rows of different seeds or methods are at different step counts.
+    Each seed's value at step x is its last evaluation at or before x; the grid runs from the
+    latest first evaluation to the earliest last one over all methods, so no seed is extrapolated.
+    """
+    folder = Path(folder)
+    runs = {}
+    for method in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
+        rows = [read_progress(p) for p in sorted(method.glob("seed*/progress.csv"))]
+        rows = [r for r in rows if r]
+        if rows:
+            runs[method.name] = [(np.array([x["env_steps"] for x in r]), np.array([x[column] for x in r]))
+                                 for r in rows]
+    if not runs:
+        raise FileNotFoundError(f"no runs under {folder}/METHOD/seed*/progress.csv; train them first "
+                                "(python benchmarks/fig2.py run) or check the path")
+    seeds = [s for per_method in runs.values() for s in per_method]
+    grid = np.linspace(max(s[0][0] for s in seeds), min(s[0][-1] for s in seeds), points)
+    return {name: (grid, np.array([v[np.searchsorted(x, grid, side="right") - 1] for x, v in per_method]),
+                   len(per_method)) for name, per_method in runs.items()}
+
+
+def _method_panel(data, task: str, column: str, ylabel: str, title: str):
+    """One panel of median and 25-75th percentile band per method, from data/fig2/TASK/."""
+    curves = curves_on_step_grid(Path(data) / "fig2" / task, column)
+    named = {METHODS.get(m, m): c for m, c in curves.items()}
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    plot_median_band(ax, named, ylabel)
+    seeds = sorted({n for _, _, n in curves.values()})
+    ax.set_title(f"{task}: median, 25-75th pct; {'/'.join(map(str, seeds))} seeds; "
+                 f"budget {budget(curves):,} steps", fontsize=9)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def fig2(data: str | Path = DATA, task: str = FIG2_TASK):
+    """Fig. 2, lite: test success (desired goals) of HER, ACHIEVED, OMEGA and ESM against
+    environment steps on a long-horizon maze, from ``data/fig2/TASK/METHOD/seedK/``."""
+    return _method_panel(data, task, "test_success", "test success rate (desired goal)",
+                         "Fig. 2 (lite): behaviour-goal selection, test success")
+
+
+def fig4(data: str | Path = DATA, task: str = FIG2_TASK):
+    """Fig. 4, lite: success of the training rollouts at reaching their own behaviour goals,
+    from the same runs as Fig. 2 (progress.csv, behavior_success per epoch)."""
+    return _method_panel(data, task, "behavior_success", "behaviour-goal success rate",
+                         "Fig. 4 (lite): reaching the selected behaviour goals")
+
+
+FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4}
 
 
 def save(fig, path: str | Path) -> Path:

@@ -1,0 +1,163 @@
+"""Fig. 2 / Fig. 4 runs on a long-horizon maze: every method, every seed; prints the figures.
+
+    python benchmarks/fig2.py estimate                  # cost of the plan, from measured update times
+    python benchmarks/fig2.py run --steps 20000         # train every missing run, resume incomplete ones
+    python benchmarks/fig2.py run --steps 20000 --successor-baselines   # also HER/ACHIEVED/OMEGA on psi^T phi
+    python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
+
+Runs go to data/fig2/TASK/METHOD/seedK/ with the task's training defaults (esm_lite.tasks)
+and differ only in --goals and --critic: the baselines on the UVFA critic, ESM on the
+successor critic, and with --successor-baselines the baselines on the successor critic
+too (METHOD-successor). Seeds are run seed-major (every method for seed 0, then seed 1, ...)
+so an interrupted session leaves complete comparisons; re-running resumes where it stopped.
+A larger --steps extends finished runs (resume may change only the budget).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from esm_lite.buffer import EpisodeBuffer
+from esm_lite.config import TrainConfig
+from esm_lite.figures import METHODS, curves_on_step_grid, steps_to
+from esm_lite.tasks import get_task
+from esm_lite.train import Run, make_agent, read_progress, train
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "fig2"
+BASELINES = ("her", "achieved", "omega")
+
+
+def plan(successor_baselines: bool) -> list[tuple[str, str, str]]:
+    """(folder name, goals, critic) of every method, in the order they are run."""
+    methods = [(g, g, "uvfa") for g in BASELINES] + [("esm", "esm", "successor")]
+    if successor_baselines:
+        methods += [(f"{g}-successor", g, "successor") for g in BASELINES]
+    return methods
+
+
+def run_dir(task: str, method: str, seed: int) -> Path:
+    return DATA / task / method / f"seed{seed}"
+
+
+def steps_done(run: Run) -> int:
+    rows = read_progress(run.progress_path) if run.progress_path.exists() else []
+    return int(rows[-1]["env_steps"]) if rows else 0
+
+
+def run_all(task: str, steps: int, seeds, successor_baselines: bool) -> None:
+    """Train every missing run and resume every incomplete one (seed-major)."""
+    for seed in seeds:
+        for method, goals, critic in plan(successor_baselines):
+            config = TrainConfig.for_task(task, goals=goals, critic=critic, steps=steps, seed=seed)
+            run = Run(run_dir(task, method, seed))
+            if run.exists() and steps_done(run) >= steps:
+                continue
+            print(f"{time.strftime('%H:%M:%S')} {task} {method} seed {seed}: "
+                  f"{'resuming at ' + str(steps_done(run)) if run.exists() else 'starting'}", flush=True)
+            train(config, run.dir, resume=run.exists(), progress_bar=sys.stderr.isatty())
+
+
+def update_ms(task: str, critic: str, repeats: int = 30) -> float:
+    """Measured milliseconds per update of this task's default agent (random transitions)."""
+    config = TrainConfig.for_task(task, critic=critic)
+    torch.set_num_threads(config.torch_threads)
+    t = get_task(task)
+    env = t.make_env()
+    agent = make_agent(config, env)
+    space, T = env.observation_space, env.spec.max_episode_steps
+    buffer = EpisodeBuffer(4, T, space["observation"].shape[0], space["desired_goal"].shape[0], agent.act_dim)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        obs = rng.normal(size=(T + 1, space["observation"].shape[0]))
+        buffer.store_episode(obs, obs[:, :2], rng.uniform(-1, 1, (T, agent.act_dim)), obs[-1, :2], obs[-1, :2], False)
+    batches = lambda: [buffer.sample(config.batch_size, rng, config.relabel_prob, t)  # noqa: E731
+                       for _ in range(agent.batches_per_update)]
+    agent.update(*batches())
+    start = time.perf_counter()
+    for _ in range(repeats):
+        agent.update(*batches())
+    return (time.perf_counter() - start) / repeats * 1e3
+
+
+def estimate(task: str, steps: int, seeds, successor_baselines: bool) -> None:
+    """Cost of the plan: cycles x updates per cycle x measured update time, for full-length
+    rollouts (HER) and for short behaviour-goal rollouts (the other selectors end early)."""
+    config = TrainConfig.for_task(task)
+    T = get_task(task).make_env().spec.max_episode_steps
+    ms = {c: update_ms(task, c) for c in ("uvfa", "successor")}
+    print(f"{task}: {config.updates_per_cycle} updates per cycle of {config.episodes_per_cycle} rollouts "
+          f"(<= {T} steps each); update {ms['uvfa']:.1f} ms (UVFA), {ms['successor']:.1f} ms (successor) now")
+    total = 0.0
+    for method, goals, critic in plan(successor_baselines):
+        length = T if goals == "her" else T / 6  # assumed mean rollout length
+        cycles = steps / (config.episodes_per_cycle * length)
+        seconds = cycles * config.updates_per_cycle * ms[critic] / 1e3
+        total += seconds * len(seeds)
+        print(f"  {method:20s} ~{seconds / 60:5.1f} min per run (mean rollout {length:.0f} steps assumed)")
+    print(f"  total for {len(seeds)} seeds: ~{total / 60:.0f} min on one core")
+
+
+def wall_clock(task: str, method: str) -> list[float]:
+    return [json.loads(p.read_text())["wall_s"] for p in sorted((DATA / task / method).glob("seed*/config.json"))]
+
+
+def rollout_success(task: str, method: str) -> list[float]:
+    """Per seed: the fraction of training rollouts after the warm-up that reached their behaviour goal."""
+    out = []
+    for path in sorted((DATA / task / method).glob("seed*/rollouts.csv")):
+        warmup = json.loads((path.parent / "config.json").read_text())["settings"]["selector_warmup"]
+        with open(path, newline="") as fh:
+            reached = [int(r["reached"]) for r in csv.DictReader(fh) if int(r["episode"]) >= warmup]
+        out.append(float(np.mean(reached)) if reached else float("nan"))
+    return out
+
+
+def report(task: str) -> None:
+    """Per method: median test success at fixed step counts, steps to 0.5 and 0.9 median
+    success, behaviour-goal success and wall-clock per run."""
+    test = curves_on_step_grid(DATA / task, "test_success")
+    grid = next(iter(test.values()))[0]
+    marks = [grid[len(grid) // 4], grid[len(grid) // 2], grid[-1]]
+    print(f"{task}: steps on a common grid up to {grid[-1]:,.0f} (the shortest run)")
+    print(f"{'method':22s} seeds " + " ".join(f"test@{m / 1e3:,.0f}k" for m in marks)
+          + "  to0.5   to0.9  behav(final) behav(all)  wall/run")
+    behavior = curves_on_step_grid(DATA / task, "behavior_success")
+    for method, (steps, values, n) in test.items():
+        at = [np.median(values[:, np.searchsorted(steps, m)]) for m in marks]
+        reach = [steps_to(steps, values, level) for level in (0.5, 0.9)]
+        final_b = np.median(behavior[method][1][:, -1])
+        all_b = np.median(rollout_success(task, method))
+        wall = np.median(wall_clock(task, method))
+        print(f"{METHODS.get(method, method):22s} {n:5d} " + " ".join(f"{a:8.2f}" for a in at)
+              + "  " + "  ".join(f"{r:6,.0f}" if r else "  never" for r in reach)
+              + f"  {final_b:11.2f} {all_b:10.2f}  {wall / 60:6.1f} min")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("command", choices=("estimate", "run", "report"))
+    parser.add_argument("--task", default="point-medium")
+    parser.add_argument("--steps", type=int, default=20_000, help="budget of environment steps per run")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--successor-baselines", action="store_true",
+                        help="also the baselines with the successor critic")
+    args = parser.parse_args(argv)
+    if args.command == "estimate":
+        estimate(args.task, args.steps, args.seeds, args.successor_baselines)
+    elif args.command == "run":
+        run_all(args.task, args.steps, args.seeds, args.successor_baselines)
+        report(args.task)
+    else:
+        report(args.task)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
