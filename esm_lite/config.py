@@ -34,7 +34,10 @@ class TrainConfig:
     critic_lr: float = _f(1e-3, "critic learning rate (Table II)", low=0.0, low_open=True)
     gamma: float = _f(0.98, "discount factor", low=0.0, high=1.0, low_open=True, high_open=True)
     polyak: float = _f(0.95, "Polyak coefficient of the target networks, applied after every update (Table II)", low=0.0, high=1.0, high_open=True)
-    action_l2: float = _f(1.0, "weight of the actor's action L2 penalty (Table II)", low=0.0)
+    # 0.02 is the usual DDPG+HER weight 1.0 of the -1/0 reward rescaled to returns in [0, 1]:
+    # Q and its action gradient are (1 - gamma) = 1/50 of theirs. With 1.0 here fetch-push did
+    # not learn at all (test success flat at 0.1 for 121k steps, seed 0).
+    action_l2: float = _f(0.02, "weight of the actor's action L2 penalty (Table II)", low=0.0)
     noise_eps: float = _f(0.2, "std of Gaussian exploration noise, as a fraction of the action range (Table II)", low=0.0)
     random_eps: float = _f(0.3, "probability of a uniformly random exploration action (Table II)", low=0.0, high=1.0)
     successor_dim: int = _f(64, "d, the output size of psi and phi in the successor critic (Eq. (2))", low=1)

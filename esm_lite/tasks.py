@@ -134,7 +134,7 @@ TASKS: dict[str, Task] = {
         ),
         "fetch-reach": _fetch(
             "FetchReach-v4", "Fetch arm: move the gripper to a goal position",
-            hidden=64, cycles_per_epoch=5, updates_per_cycle=80,
+            hidden=64, cycles_per_epoch=5, updates_per_cycle=80, action_l2=1.0,  # 1.0: faster than 0.1 here
         ),
         "fetch-push": _fetch(
             "FetchPush-v4", "Fetch arm: push a block to a goal on the table",
