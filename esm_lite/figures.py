@@ -83,6 +83,30 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place")):
     return fig
 
 
+def draw_maze(ax, task: str) -> None:
+    """The walls (grey), start cell (S) and goal cell (G) of a maze task's map, drawn in the
+    environment's x-y coordinates (gymnasium-robotics centres the map on the origin)."""
+    from .tasks import get_task
+
+    t = get_task(task)
+    maze_map = t.env_kwargs.get("maze_map")
+    if maze_map is None:
+        raise ValueError(f"task {task!r} has no maze map; choose a maze task (point-umaze, point-medium, ...)")
+    scale = 4.0 if t.env_id.startswith("AntMaze") else 1.0  # maze_size_scaling of the two env families
+    rows, cols = len(maze_map), len(maze_map[0])
+    walls = np.array([[cell == 1 for cell in row] for row in maze_map], float)
+    half_w, half_h = cols * scale / 2, rows * scale / 2
+    ax.imshow(walls, cmap="Greys", vmin=0, vmax=1.6, origin="upper", extent=(-half_w, half_w, -half_h, half_h))
+    for i, row in enumerate(maze_map):
+        for j, cell in enumerate(row):
+            if cell in ("r", "g"):
+                x, y = (j + 0.5) * scale - half_w, half_h - (i + 0.5) * scale
+                ax.text(x, y, "S" if cell == "r" else "G", ha="center", va="center", fontsize=12,
+                        color="tab:green" if cell == "r" else "tab:red", weight="bold")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
 METHODS = {"her": "HER (UVFA)", "achieved": "ACHIEVED (UVFA)", "omega": "OMEGA (UVFA)",
            "esm": "ESM (successor)", "her-successor": "HER (successor)",
            "achieved-successor": "ACHIEVED (successor)", "omega-successor": "OMEGA (successor)"}
