@@ -22,6 +22,12 @@ Which state phi sees (``phi_state``; see PAPER_NOTES.md):
   uses the *stored* one, s'' (s' itself at the end of an episode). That s'' follows the
   behaviour action taken at s', not a' = pi'(s', g): an off-policy bias the current-state
   reading does not have. Acting never needs Q, so the rollout policy is unaffected.
+
+The default is ``current``, from the measurement in benchmarks/critics.py (fetch-reach,
+HER, 5,000 env steps, seeds 0-2): the current-state reading reached test success 0.9 in
+every seed, the next-state reading stayed at 0-0.1. A likely reason: with phi(s', g) of the
+stored s', the actor's gradient of Eq. (5) flows only through psi(s, a) and ignores that
+the action is what produces s'.
 """
 from __future__ import annotations
 
@@ -76,7 +82,8 @@ class SuccessorCritic(nn.Module):
     state s_phi is, the current or the next one, is the ``phi_state`` setting (DDPG).
 
     The decomposition is not unique (psi * c, phi / c give the same Q; Sec. V-B), and the
-    raw inner product diverged under TD here (benchmarks/successor_stability.py). With
+    raw inner product diverged under TD here (fetch-reach, lr 1e-3: the critic loss grew to
+    10-50 within 1,500 updates, with or without gradient clipping). With
     ``unit_features`` both heads are projected onto the unit sphere, so Q is a cosine in
     [-1, 1] and the scale freedom is gone.
     """
