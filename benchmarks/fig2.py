@@ -51,10 +51,13 @@ def steps_done(run: Run) -> int:
     return int(rows[-1]["env_steps"]) if rows else 0
 
 
-def run_all(task: str, steps: int, seeds, successor_baselines: bool) -> None:
-    """Train every missing run and resume every incomplete one (seed-major)."""
+def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=None) -> None:
+    """Train every missing run and resume every incomplete one (seed-major); ``methods``
+    restricts the plan to those folder names."""
     for seed in seeds:
         for method, goals, critic in plan(successor_baselines):
+            if methods and method not in methods:
+                continue
             config = TrainConfig.for_task(task, goals=goals, critic=critic, steps=steps, seed=seed)
             run = Run(run_dir(task, method, seed))
             if run.exists() and steps_done(run) >= steps:
@@ -148,11 +151,13 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--successor-baselines", action="store_true",
                         help="also the baselines with the successor critic")
+    parser.add_argument("--methods", nargs="+", default=None,
+                        help="only these methods (folder names, e.g. her esm omega-successor)")
     args = parser.parse_args(argv)
     if args.command == "estimate":
         estimate(args.task, args.steps, args.seeds, args.successor_baselines)
     elif args.command == "run":
-        run_all(args.task, args.steps, args.seeds, args.successor_baselines)
+        run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods)
         report(args.task)
     else:
         report(args.task)
