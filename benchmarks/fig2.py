@@ -26,7 +26,7 @@ import torch
 
 from esm_lite.buffer import EpisodeBuffer
 from esm_lite.config import TrainConfig
-from esm_lite.figures import METHODS, curves_on_step_grid, steps_to
+from esm_lite.figures import METHODS, curves_on_step_grid, fig2_budget, steps_to
 from esm_lite.tasks import get_task
 from esm_lite.train import Run, make_agent, read_progress, train
 
@@ -108,7 +108,8 @@ def estimate(task: str, steps: int, seeds, successor_baselines: bool) -> None:
 
 
 def wall_clock(task: str, method: str) -> list[float]:
-    return [json.loads(p.read_text())["wall_s"] for p in sorted((DATA / task / method).glob("seed*/config.json"))]
+    """Training wall-clock per seed so far (the last progress row; resumed sessions add up)."""
+    return [read_progress(p)[-1]["wall_s"] for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
 
 
 def rollout_success(task: str, method: str) -> list[float]:
@@ -126,20 +127,22 @@ def report(task: str) -> None:
     """Per method: median test success at fixed step counts, steps to 0.5 and 0.9 median
     success, behaviour-goal success and wall-clock per run."""
     test = curves_on_step_grid(DATA / task, "test_success")
-    grid = next(iter(test.values()))[0]
-    marks = [grid[len(grid) // 4], grid[len(grid) // 2], grid[-1]]
-    print(f"{task}: steps on a common grid up to {grid[-1]:,.0f} (the shortest run)")
-    print(f"{'method':22s} seeds " + " ".join(f"test@{m / 1e3:,.0f}k" for m in marks)
-          + "  to0.5   to0.9  behav(final) behav(all)  wall/run")
+    planned = fig2_budget(DATA / task)
+    marks = [planned * f for f in (0.25, 0.5, 0.75, 1.0)]
+    print(f"{task}: budget {planned:,} env steps per run; median over seeds, each read at its last "
+          "evaluation before the mark ('-': the method's shortest seed stopped before it)")
+    print(f"{'method':22s} seeds  reached " + " ".join(f"test@{m / 1e3:.0f}k" for m in marks)
+          + "   to 0.5   to 0.9  behav(final) behav(all)  wall/run")
     behavior = curves_on_step_grid(DATA / task, "behavior_success")
     for method, (steps, values, n) in test.items():
-        at = [np.median(values[:, np.searchsorted(steps, m)]) for m in marks]
+        at = [f"{np.median(values[:, np.searchsorted(steps, m, side='right') - 1]):8.2f}"
+              if steps[0] <= m <= steps[-1] * 1.02 else "       -" for m in marks]
         reach = [steps_to(steps, values, level) for level in (0.5, 0.9)]
         final_b = np.median(behavior[method][1][:, -1])
         all_b = np.median(rollout_success(task, method))
         wall = np.median(wall_clock(task, method))
-        print(f"{METHODS.get(method, method):22s} {n:5d} " + " ".join(f"{a:8.2f}" for a in at)
-              + "  " + "  ".join(f"{r:6,.0f}" if r else "  never" for r in reach)
+        print(f"{METHODS.get(method, method):22s} {n:5d} {steps[-1]:8,.0f} " + " ".join(at)
+              + "  " + "  ".join(f"{r:7,.0f}" if r else "  never" for r in reach)
               + f"  {final_b:11.2f} {all_b:10.2f}  {wall / 60:6.1f} min")
 
 

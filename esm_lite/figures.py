@@ -119,8 +119,9 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
 
     On the mazes an epoch has as many env steps as its rollouts took (a rollout ends at its
     behaviour goal), so rows of different seeds or methods are at different step counts.
-    Each seed's value at step x is its last evaluation at or before x; the grid runs from the
-    latest first evaluation to the earliest last one over all methods, so no seed is extrapolated.
+    Each seed's value at step x is its last evaluation at or before x; a method's grid runs
+    from the latest first evaluation to the earliest last one of its seeds, so no seed is
+    extrapolated (and a method whose runs stopped early ends early).
     """
     folder = Path(folder)
     runs = {}
@@ -133,21 +134,36 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
     if not runs:
         raise FileNotFoundError(f"no runs under {folder}/METHOD/seed*/progress.csv; train them first "
                                 "(python benchmarks/fig2.py run) or check the path")
-    seeds = [s for per_method in runs.values() for s in per_method]
-    grid = np.linspace(max(s[0][0] for s in seeds), min(s[0][-1] for s in seeds), points)
-    return {name: (grid, np.array([v[np.searchsorted(x, grid, side="right") - 1] for x, v in per_method]),
-                   len(per_method)) for name, per_method in runs.items()}
+    curves = {}
+    for name, seeds in runs.items():
+        grid = np.linspace(max(x[0] for x, _ in seeds), min(x[-1] for x, _ in seeds), points)
+        curves[name] = (grid, np.array([v[np.searchsorted(x, grid, side="right") - 1] for x, v in seeds]), len(seeds))
+    return curves
+
+
+def fig2_budget(folder: str | Path) -> int:
+    """The largest env-step budget (``--steps``) among the runs under ``folder/METHOD/seed*/``
+    (their config.json), else the most steps any of them trained."""
+    configs = list(Path(folder).glob("*/seed*/config.json"))
+    if configs:
+        return max(json.loads(p.read_text())["settings"]["steps"] for p in configs)
+    return int(max(read_progress(p)[-1]["env_steps"] for p in Path(folder).glob("*/seed*/progress.csv")))
 
 
 def _method_panel(data, task: str, column: str, ylabel: str, title: str):
     """One panel of median and 25-75th percentile band per method, from data/fig2/TASK/."""
-    curves = curves_on_step_grid(Path(data) / "fig2" / task, column)
-    named = {METHODS.get(m, m): c for m, c in curves.items()}
+    folder = Path(data) / "fig2" / task
+    curves = curves_on_step_grid(folder, column)
+    planned = fig2_budget(folder)
+    named = {}
+    for method, (steps, values, n) in curves.items():
+        short = f", stopped at {steps[-1] / 1e3:.1f}k" if steps[-1] < 0.98 * planned else ""
+        named[METHODS.get(method, method) + short] = (steps, values, n)
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     plot_median_band(ax, named, ylabel)
     seeds = sorted({n for _, _, n in curves.values()})
     ax.set_title(f"{task}: median, 25-75th pct; {'/'.join(map(str, seeds))} seeds; "
-                 f"budget {budget(curves):,} steps", fontsize=9)
+                 f"budget {planned:,} steps per run", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return fig
