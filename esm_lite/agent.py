@@ -8,7 +8,8 @@ target treats reaching the goal as the end of the (relabelled) episode,
 
 so every return lies in [0, 1] (the reward is 1 once, at the step the goal is reached,
 Sec. III-A) and the target is clipped to that reachable range. Target networks follow
-the online ones by Polyak averaging after every update.
+the online ones by Polyak averaging, after every update or, with ``target_update=cycle``,
+once after each cycle's updates (the DDPG+HER baseline's schedule).
 
 The successor critic is trained as Alg. 1 lines 12-17: theta_1 (psi) and theta_2 (phi)
 take turns, each on its own minibatch, each step's gradient bounded in norm by
@@ -236,7 +237,8 @@ class DDPG:
         self.actor_opt.zero_grad()
         actor_loss.backward()
         self.actor_opt.step()
-        self.update_targets()
+        if self.settings.target_update == "update":
+            self.update_targets()
         return {"critic_loss": critic_loss, "actor_loss": actor_loss.item()}
 
     def update_targets(self) -> None:

@@ -33,7 +33,8 @@ class TrainConfig:
     actor_lr: float = _f(1e-3, "actor learning rate (Table II)", low=0.0, low_open=True)
     critic_lr: float = _f(1e-3, "critic learning rate (Table II)", low=0.0, low_open=True)
     gamma: float = _f(0.98, "discount factor", low=0.0, high=1.0, low_open=True, high_open=True)
-    polyak: float = _f(0.95, "Polyak coefficient of the target networks, applied after every update (Table II)", low=0.0, high=1.0, high_open=True)
+    polyak: float = _f(0.95, "Polyak coefficient of the target networks (Table II)", low=0.0, high=1.0, high_open=True)
+    target_update: str = _f("update", "when Polyak averaging runs: after every update, or once per cycle (the DDPG+HER baseline's schedule)", choices=("update", "cycle"))
     # 0.02 is the usual DDPG+HER weight 1.0 of the -1/0 reward rescaled to returns in [0, 1]:
     # Q and its action gradient are (1 - gamma) = 1/50 of theirs. With 1.0 here fetch-push did
     # not learn at all (test success flat at 0.1 for 121k steps, seed 0).

@@ -121,8 +121,9 @@ class Run:
             raise ValueError(f"--resume: no run in {self.dir} (no config.json); drop --resume to start one")
         if resume:
             stored = json.loads(self.config_path.read_text())["settings"]
-            differ = [f"{k}: {stored.get(k)!r} -> {v!r}" for k, v in config.to_dict().items()
-                      if k != "steps" and stored.get(k) != v]
+            defaults = {f.name: f.default for f in fields(TrainConfig)}  # settings added since
+            differ = [f"{k}: {stored.get(k, defaults[k])!r} -> {v!r}" for k, v in config.to_dict().items()
+                      if k != "steps" and stored.get(k, defaults[k]) != v]
             if differ:
                 raise ValueError(f"--resume with other settings than the run in {self.dir} "
                                  f"({'; '.join(differ)}); only --steps may change on resume")
@@ -276,6 +277,8 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
                            for _ in range(agent.batches_per_update)]
                 losses.append(agent.update(*batches))
                 counters["updates"] += 1
+            if config.target_update == "cycle":
+                agent.update_targets()
         counters["epoch"] += 1
         test_success = evaluate(test_envs, task, agent, config.seed)
         counters["wall_s"] = time.perf_counter() - start

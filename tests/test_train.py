@@ -158,3 +158,33 @@ def test_rollouts_csv_records_every_rollout_and_survives_resume(tmp_path, monkey
     monkeypatch.setattr(train_module, "evaluate", real_evaluate)
     resumed = train(tiny_config(steps=300), tmp_path / "cut", resume=True, progress_bar=False)
     assert resumed.rollouts_path.read_text() == full.rollouts_path.read_text()
+
+
+def test_target_networks_move_per_update_or_only_per_cycle():
+    import torch
+
+    from esm_lite.tasks import get_task
+    from esm_lite.train import make_agent
+
+    env = get_task("fetch-reach").make_env()
+    rng = np.random.default_rng(0)
+    batch = {"obs": rng.normal(size=(32, 10)), "next_obs": rng.normal(size=(32, 10)),
+             "goal": rng.normal(size=(32, 3)), "action": rng.uniform(-1, 1, (32, 4)).astype(np.float32),
+             "reward": (rng.random(32) < 0.5).astype(np.float32)}
+    vector = torch.nn.utils.parameters_to_vector
+    for schedule, moves in (("update", True), ("cycle", False)):
+        agent = make_agent(tiny_config(target_update=schedule), env)
+        before = vector(agent.critic_target.parameters()).clone()
+        agent.update(batch)
+        assert (not torch.equal(before, vector(agent.critic_target.parameters()))) == moves
+        agent.update_targets()  # what the loop calls after each cycle under "cycle"
+        assert not torch.equal(before, vector(agent.critic_target.parameters()))
+
+
+def test_resume_accepts_runs_stored_before_a_setting_existed(tmp_path):
+    run = train(tiny_config(steps=100), tmp_path / "old", progress_bar=False)
+    record = json.loads(run.config_path.read_text())
+    del record["settings"]["target_update"]
+    run.config_path.write_text(json.dumps(record))
+    train(tiny_config(steps=200), tmp_path / "old", resume=True, progress_bar=False)
+    assert len(read_progress(run.progress_path)) == 2
