@@ -62,7 +62,7 @@ def reach(seeds=(0, 1, 2)) -> None:
     report_seeds("fetch-reach", {s: run_or_resume("fetch-reach", s, steps=5000) for s in seeds})
 
 
-def umaze(seeds=(0,)) -> None:
+def umaze(seeds=(0, 1, 2)) -> None:
     report_seeds("point-umaze", {s: run_or_resume("point-umaze", s, steps=100_000) for s in seeds})
 
 
