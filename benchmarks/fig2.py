@@ -123,6 +123,17 @@ def rollout_success(task: str, method: str) -> list[float]:
     return out
 
 
+def last_test(task: str, method: str) -> list[float]:
+    """Per seed: the test success of its last evaluation."""
+    return [read_progress(p)[-1]["test_success"] for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
+
+
+def seeds_ever(task: str, method: str, level: float = 0.5) -> str:
+    """How many seeds had a test success >= level at some evaluation, as 'hits/seeds'."""
+    runs = [read_progress(p) for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
+    return f"{sum(max(r['test_success'] for r in rows) >= level for rows in runs)}/{len(runs)}"
+
+
 def report(task: str) -> None:
     """Per method: median test success at fixed step counts, steps to 0.5 and 0.9 median
     success, behaviour-goal success and wall-clock per run."""
@@ -143,7 +154,8 @@ def report(task: str) -> None:
         wall = np.median(wall_clock(task, method))
         print(f"{METHODS.get(method, method):22s} {n:5d} {steps[-1]:8,.0f} " + " ".join(at)
               + "  " + "  ".join(f"{r:7,.0f}" if r else "  never" for r in reach)
-              + f"  {final_b:11.2f} {all_b:10.2f}  {wall / 60:6.1f} min")
+              + f"  {final_b:11.2f} {all_b:10.2f}  {wall / 60:6.1f} min  ever>=0.5 {seeds_ever(task, method)}; last test per seed: "
+              + " ".join(f"{x:.1f}" for x in last_test(task, method)))
 
 
 def main(argv=None) -> int:
