@@ -187,13 +187,21 @@ class DDPG:
             keys = ("obs", "next_obs")
         return tuple(torch.as_tensor(self.obs_norm.normalize(batch[k])) for k in keys)
 
+    @property
+    def max_return(self) -> float:
+        """Top of the reachable return range: 1 when success ends the episode, else 1/(1-gamma)."""
+        return 1.0 if self.settings.terminal_on_success else 1.0 / (1.0 - self.settings.gamma)
+
     def td_target(self, batch: dict) -> torch.Tensor:
-        """y = r + gamma (1 - r) Q'(s', g, pi'(s', g)), clipped to the return range [0, 1] (Eq. (3))."""
+        """Eq. (3)'s target, clipped to the reachable return range [0, max_return]:
+        y = r + gamma (1 - r) Q'(s', g, pi'(s', g)) when success ends the episode, else
+        y = r + gamma Q'(s', g, pi'(s', g))."""
         with torch.no_grad():
             o2, g = self.inputs(batch["next_obs"], batch["goal"])
             q_next = self.critic_target(o2, g, self.actor_target(o2, g), self.phi_inputs(batch)[1])
             r = torch.as_tensor(batch["reward"])
-            return (r + self.settings.gamma * (1.0 - r) * q_next).clamp(0.0, 1.0)
+            alive = 1.0 - r if self.settings.terminal_on_success else torch.ones_like(r)
+            return (r + self.settings.gamma * alive * q_next).clamp(0.0, self.max_return)
 
     def critic_loss(self, batch: dict) -> torch.Tensor:
         """Squared TD error of Eq. (3)."""

@@ -33,6 +33,7 @@ class TrainConfig:
     actor_lr: float = _f(1e-3, "actor learning rate (Table II)", low=0.0, low_open=True)
     critic_lr: float = _f(1e-3, "critic learning rate (Table II)", low=0.0, low_open=True)
     gamma: float = _f(0.98, "discount factor", low=0.0, high=1.0, low_open=True, high_open=True)
+    terminal_on_success: int = _f(1, "1: reaching the goal ends the episode in the TD target (returns in [0, 1]); 0: the reward continues, returns in [0, 1/(1-gamma)] (the DDPG+HER baseline's -1/0 reward shifted by 1)", choices=(0, 1))
     polyak: float = _f(0.95, "Polyak coefficient of the target networks (Table II)", low=0.0, high=1.0, high_open=True)
     target_update: str = _f("update", "when Polyak averaging runs: after every update, or once per cycle (the DDPG+HER baseline's schedule)", choices=("update", "cycle"))
     # 0.02 is the usual DDPG+HER weight 1.0 of the -1/0 reward rescaled to returns in [0, 1]:

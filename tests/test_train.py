@@ -188,3 +188,23 @@ def test_resume_accepts_runs_stored_before_a_setting_existed(tmp_path):
     run.config_path.write_text(json.dumps(record))
     train(tiny_config(steps=200), tmp_path / "old", resume=True, progress_bar=False)
     assert len(read_progress(run.progress_path)) == 2
+
+
+@pytest.mark.parametrize("terminal, top", [(1, 1.0), (0, 50.0)])
+def test_td_target_clipped_to_the_return_range(terminal, top):
+    import torch
+
+    from esm_lite.tasks import get_task
+    from esm_lite.train import make_agent
+
+    agent = make_agent(tiny_config(terminal_on_success=terminal, gamma=0.98), get_task("fetch-reach").make_env())
+    with torch.no_grad():
+        for p in agent.critic_target.net[-1].parameters():
+            p.fill_(0.0)
+        agent.critic_target.net[-1].bias.fill_(1e3)  # a wildly optimistic target critic
+    rng = np.random.default_rng(0)
+    batch = {"obs": rng.normal(size=(8, 10)), "next_obs": rng.normal(size=(8, 10)), "goal": rng.normal(size=(8, 3)),
+             "reward": np.array([0, 1] * 4, np.float32)}
+    y = agent.td_target(batch).numpy()
+    assert agent.max_return == pytest.approx(top)
+    np.testing.assert_allclose(y, top)
