@@ -84,6 +84,9 @@ class TrainConfig:
                 raise ValueError(f"--{_flag(f.name)} must be {'>' if m.get('low_open') else '>='} {m['low']}, got {value}")
             if "high" in m and (value > m["high"] or (m.get("high_open") and value == m["high"])):
                 raise ValueError(f"--{_flag(f.name)} must be {'<' if m.get('high_open') else '<='} {m['high']}, got {value}")
+        if self.critic == "successor" and self.unit_features and not self.terminal_on_success:
+            raise ValueError("the successor critic with --unit-features 1 gives Q in [-1, 1], which cannot hold "
+                             "returns up to 1/(1-gamma): use --terminal-on-success 1, or --unit-features 0")
         if self.k > self.n:
             raise ValueError(f"--k ({self.k}) must not exceed --n ({self.n}): U is a subset of the n sampled transitions")
         if self.goals == "esm" and self.critic != "successor":

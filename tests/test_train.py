@@ -89,6 +89,7 @@ def test_resume_can_extend_the_budget(tmp_path):
     (dict(k_g=8, n_g=4), "--k-g (8) must not exceed --n-g (4)"),
     (dict(k=0), "--k must be >= 1"),
     (dict(phi_state="later"), "--phi-state must be one of current, next"),
+    (dict(critic="successor", terminal_on_success=0), "use --terminal-on-success 1, or --unit-features 0"),
 ])
 def test_bad_settings_are_refused(overrides, message):
     with pytest.raises(ValueError, match=re.escape(message)):
