@@ -151,19 +151,26 @@ def fig2_budget(folder: str | Path) -> int:
 
 
 def _method_panel(data, task: str, column: str, ylabel: str, title: str):
-    """One panel of median and 25-75th percentile band per method, from data/fig2/TASK/."""
+    """Median and 25-75th percentile band per method, from data/fig2/TASK/: the paper's
+    comparison (baselines on UVFA, ESM on the successor critic), and, when those runs exist,
+    a second panel with every selector on the successor critic (the critic held fixed)."""
     folder = Path(data) / "fig2" / task
     curves = curves_on_step_grid(folder, column)
     planned = fig2_budget(folder)
-    named = {}
-    for method, (steps, values, n) in curves.items():
-        short = f", stopped at {steps[-1] / 1e3:.1f}k" if steps[-1] < 0.98 * planned else ""
-        named[METHODS.get(method, method) + short] = (steps, values, n)
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    plot_median_band(ax, named, ylabel)
-    seeds = sorted({n for _, _, n in curves.values()})
-    ax.set_title(f"{task}: median, 25-75th pct; {'/'.join(map(str, seeds))} seeds; "
-                 f"budget {planned:,} steps per run", fontsize=9)
+    panels = [("baselines on UVFA, ESM on the successor critic", [m for m in curves if not m.endswith("-successor")]),
+              ("every selector on the successor critic", [m for m in curves if m == "esm" or m.endswith("-successor")])]
+    panels = [(name, methods) for name, methods in panels if methods and (name == panels[0][0] or len(methods) > 1)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False, sharey=True)
+    for ax, (name, methods) in zip(axes[0], panels):
+        named = {}
+        for method in methods:
+            steps, values, n = curves[method]
+            short = f", stopped at {steps[-1] / 1e3:.1f}k" if steps[-1] < 0.98 * planned else ""
+            named[METHODS.get(method, method) + short] = (steps, values, n)
+        plot_median_band(ax, named, ylabel)
+        seeds = sorted({curves[m][2] for m in methods})
+        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {'/'.join(map(str, seeds))} seeds; "
+                     f"budget {planned:,} steps per run", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return fig
