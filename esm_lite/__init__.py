@@ -8,8 +8,13 @@ matching  successor matching on arrays: F, the diverse set U, Eq. (6) (notebooks
 tasks     the goal tasks by short name, with the sparse 0/1 reward
 buffer    episode replay buffer with HER relabelling
 normalizer running mean/std normalisation
-agent     DDPG with the UVFA critic (and the successor critic)
+config    TrainConfig: every setting of a run
+agent     DDPG with the UVFA critic and the successor critic (Eq. (2), (3), (5))
+successor the successor Q-net up close: exercise references, inspection helpers (notebook 02)
+goals     behaviour-goal selectors: her, achieved, omega, esm (Alg. 2, 3)
 train     the training loop (Alg. 1), runs on disk
+figures   one function per figure, drawn from data/
+cli       python -m esm_lite train | figure
 """
 
 __version__ = "0.1.0"
