@@ -2,21 +2,19 @@
 
 Runs are stored as ``data/FIGURE/TASK/VARIANT/seedK/progress.csv`` (the run format of
 ``esm_lite.train``). Curves are drawn as the median over seeds with the 25th-75th
-percentile band, as in the paper; seeds are aligned on the ``env_steps`` grid of the
-shortest run so no seed is extrapolated.
+percentile band, as in the paper; no seed is extrapolated past its last row. The
+backend is matplotlib's own choice (Agg where there is no display; the tests set
+MPLBACKEND=Agg), so figures also show inline in a notebook.
 """
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .train import read_progress  # noqa: E402
+from .train import read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 LABELS = {"uvfa": "UVFA critic", "successor": "successor Q-net (ours)", "her": "HER",
@@ -24,7 +22,11 @@ LABELS = {"uvfa": "UVFA critic", "successor": "successor Q-net (ours)", "her": "
 
 
 def load_curves(folder: str | Path, column: str = "test_success") -> dict:
-    """{variant: (env_steps (T,), values (seeds, T), n_seeds)} from ``folder/VARIANT/seed*/``."""
+    """{variant: (env_steps (T,), values (seeds, T), n_seeds)} from ``folder/VARIANT/seed*/``.
+
+    Seeds are lined up epoch by epoch, cut to the shortest run: right for fixed-length
+    episodes (the Fetch tasks), where every epoch has the same env steps. For the mazes,
+    whose epochs differ in env steps, use ``curves_on_step_grid``."""
     folder = Path(folder)
     curves = {}
     for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
