@@ -6,7 +6,7 @@
 
 What it is for: telling a bug of esm_lite from what single-worker DDPG+HER does on these
 gymnasium-robotics tasks (FetchReach-v4, FetchPush-v4, mujoco 3.11). The settings:
-- reach: SB3's TD3 defaults (one update per env step, batch 256, tau 0.005, gamma 0.99),
+- reach: SB3's TD3 defaults but 3x256 networks (one update per env step, batch 256, tau 0.005, gamma 0.99),
   HER `future` with 4 sampled goals (relabel probability 0.8), observations and goals
   normalised by VecNormalize (clip 5).
 - push: DDPG with 3x256 networks, lr 1e-3, batch 256, gamma 0.98, tau 0.05, Gaussian
