@@ -1,8 +1,7 @@
 """A well-known library on the same tasks: stable-baselines3 DDPG/TD3 + HER; prints measured figures.
 
     python benchmarks/reference.py reach     # TD3+HER, SB3 defaults, normalised obs, 3 seeds, 5,000 steps
-    python benchmarks/reference.py push      # DDPG+HER, the DDPG+HER baseline's settings, 1 seed
-    python benchmarks/reference.py push --steps 300000
+    python benchmarks/reference.py push      # DDPG+HER, the DDPG+HER baseline's settings, 1 seed, 300,000 steps
 
 What it is for: telling a bug of esm_lite from what single-worker DDPG+HER does on these
 gymnasium-robotics tasks (FetchReach-v4, FetchPush-v4, mujoco 3.11). The settings:
@@ -40,7 +39,7 @@ SETTINGS = {
     "reach": dict(task="fetch-reach", algo="td3", steps=5000, eval_every=500, seeds=(0, 1, 2),
                   kwargs=dict(learning_rate=1e-3, batch_size=256, tau=0.005, gamma=0.99, train_freq=1,
                               gradient_steps=1, learning_starts=100, net_arch=[256, 256, 256])),
-    "push": dict(task="fetch-push", algo="ddpg", steps=150_000, eval_every=5000, seeds=(0,),
+    "push": dict(task="fetch-push", algo="ddpg", steps=300_000, eval_every=5000, seeds=(0,),
                  kwargs=dict(learning_rate=1e-3, batch_size=256, tau=0.05, gamma=0.98, train_freq=2,
                              gradient_steps=40, learning_starts=100, net_arch=[256, 256, 256], noise=0.2)),
 }
