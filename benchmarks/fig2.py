@@ -128,6 +128,15 @@ def last_test(task: str, method: str) -> list[float]:
     return [read_progress(p)[-1]["test_success"] for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
 
 
+def test_at(task: str, method: str, mark: float) -> tuple[float, int, int] | None:
+    """(median, seeds read, seeds) of each seed's last evaluation at or before ``mark`` env
+    steps, over the seeds that ran that far; None when none did."""
+    runs = [read_progress(p) for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
+    values = [[r for r in rows if r["env_steps"] <= mark][-1]["test_success"]
+              for rows in runs if rows[0]["env_steps"] <= mark <= rows[-1]["env_steps"]]
+    return (float(np.median(values)), len(values), len(runs)) if values else None
+
+
 def seeds_ever(task: str, method: str, level: float = 0.5) -> str:
     """How many seeds had a test success >= level at some evaluation, as 'hits/seeds'."""
     runs = [read_progress(p) for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
@@ -141,13 +150,13 @@ def report(task: str) -> None:
     planned = fig2_budget(DATA / task)
     marks = [planned * f for f in (0.25, 0.5, 0.75, 1.0)]
     print(f"{task}: budget {planned:,} env steps per run; median over seeds, each read at its last "
-          "evaluation before the mark ('-': the method's shortest seed stopped before it)")
+          "evaluation at or before the mark, over the seeds that ran that far ('(n/N)' where fewer than all did)")
     print(f"{'method':22s} seeds  reached " + " ".join(f"test@{m / 1e3:.0f}k" for m in marks)
           + "   to 0.5   to 0.9  behav(final) behav(all)  wall/run")
     behavior = curves_on_step_grid(DATA / task, "behavior_success")
     for method, (steps, values, n) in test.items():
-        at = [f"{np.median(values[:, np.searchsorted(steps, m, side='right') - 1]):8.2f}"
-              if steps[0] <= m <= steps[-1] * 1.02 else "       -" for m in marks]
+        at = [("       -" if x is None else f"{x[0]:8.2f}" if x[1] == x[2] else f"{x[0]:.2f}({x[1]}/{x[2]})".rjust(8))
+              for x in (test_at(task, method, m) for m in marks)]
         reach = [steps_to(steps, values, level) for level in (0.5, 0.9)]
         final_b = np.median(behavior[method][1][:, -1])
         all_b = np.median(rollout_success(task, method))

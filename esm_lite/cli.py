@@ -65,11 +65,14 @@ def main(argv=None) -> int:
         try:
             config = TrainConfig.for_task(task, **settings)
             out = args.out or f"runs/{config.task}/{config.critic}-{config.goals}/seed{config.seed}"
+            changed = {k: v for k, v in config.to_dict().items() if v != getattr(TrainConfig, k) and k != "task"}
+            print(f"{config.task}: settings other than the --help defaults: "
+                  + ", ".join(f"{k}={v}" for k, v in changed.items()))
             run = train(config, out, resume=args.resume, progress_bar=not args.no_progress)
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
         rows = run.progress_path.read_text().strip().splitlines()
         print(f"finished: {len(rows) - 1} epochs; last row: {rows[-1]}")
-        print(f"results in {run.dir}/ (config.json, progress.csv, checkpoint.pt)")
+        print(f"results in {run.dir}/ (config.json, progress.csv, rollouts.csv, checkpoint.pt)")
     return 0

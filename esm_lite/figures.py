@@ -53,16 +53,18 @@ def steps_to(steps: np.ndarray, values: np.ndarray, level: float) -> float | Non
 
 def plot_median_band(ax, curves: dict, ylabel: str) -> None:
     """Median line and 25th-75th percentile band of every variant on one axis."""
-    for name, (steps, values, n_seeds) in curves.items():
+    styles = ["-", "--", "-.", ":"]  # so that medians lying on top of each other stay visible
+    for i, (name, (steps, values, n_seeds)) in enumerate(curves.items()):
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
-        line, = ax.plot(steps, median, label=f"{LABELS.get(name, name)} ({n_seeds} seeds)")
+        line, = ax.plot(steps, median, styles[i % len(styles)], lw=2 if i % 2 else 1.5,
+                        label=f"{LABELS.get(name, name)} ({n_seeds} seeds)")
         ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)  # below: covers no curve
 
 
 def budget(curves: dict) -> int:
@@ -167,11 +169,12 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str):
         named = {}
         for method in methods:
             steps, values, n = curves[method]
-            short = f", stopped at {steps[-1] / 1e3:.1f}k" if steps[-1] < 0.98 * planned else ""
+            short = f", to {steps[-1] / 1e3:.1f}k: a seed stopped there" if steps[-1] < 0.98 * planned else ""
             named[METHODS.get(method, method) + short] = (steps, values, n)
         plot_median_band(ax, named, ylabel)
+        ax.set_xlabel("environment steps (from the first evaluation every seed has)")
         seeds = sorted({curves[m][2] for m in methods})
-        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {'/'.join(map(str, seeds))} seeds; "
+        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {' or '.join(map(str, seeds))} seeds per method; "
                      f"budget {planned:,} steps per run", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
@@ -198,7 +201,7 @@ FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4}
 def save(fig, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
 

@@ -10,6 +10,8 @@ tasks run their fixed 50 steps.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -62,7 +64,8 @@ class Task:
     def make_env(self) -> gym.Env:
         """A fresh environment. Mazes are made continuing, so that this package, not the
         environment, decides when a rollout towards a *behaviour* goal has ended."""
-        import gymnasium_robotics
+        with contextlib.redirect_stderr(io.StringIO()):  # its import prints a notice about the Adroit hand tasks
+            import gymnasium_robotics
 
         gym.register_envs(gymnasium_robotics)
         return gym.make(self.env_id, **self.env_kwargs)

@@ -21,6 +21,7 @@ import csv
 import json
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -81,6 +82,16 @@ def rollout(envs, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dic
                 success=success)
 
 
+def invocation() -> str:
+    """The command line that started this process, as one would type it again."""
+    argv = list(sys.argv)
+    if argv and Path(argv[0]).name == "__main__.py" and Path(argv[0]).parent.name == "esm_lite":
+        argv = ["python", "-m", "esm_lite", *argv[1:]]
+    elif argv and argv[0].endswith(".py"):
+        argv = ["python", *argv]
+    return " ".join(shlex.quote(a) for a in argv)
+
+
 def machine_info() -> dict:
     return {"node": platform.node(), "platform": platform.platform(), "processor": platform.processor(),
             "cpus": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__}
@@ -131,7 +142,7 @@ class Run:
     def write_config(self, config: TrainConfig, wall_s: float, status: str) -> None:
         """config.json: settings and provenance; every invocation appends a session."""
         record = json.loads(self.config_path.read_text()) if self.exists() else {"sessions": []}
-        session = {"command": " ".join(sys.argv), "commit": git_commit(), "machine": machine_info(),
+        session = {"command": invocation(), "commit": git_commit(), "machine": machine_info(),
                    "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         if status == "running":
             record["sessions"].append(session)
@@ -254,6 +265,23 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     bar = tqdm(total=config.steps, initial=min(counters["env_steps"], config.steps), unit="step",
                desc=f"{config.task} {config.critic}/{config.goals} seed {config.seed}",
                disable=not progress_bar, dynamic_ncols=True)
+    try:
+        _train_epochs(config, task, run, agent, buffer, selector, envs, test_envs, rng, counters, rows, start, bar)
+    except BaseException:  # Ctrl-C or an error: the checkpoint holds the last finished epoch
+        saved = int(rows[-1]["env_steps"]) if rows else 0
+        run.write_config(config, counters["wall_s"], f"interrupted; the checkpoint holds {saved} env steps "
+                         f"({len(rows)} epochs): --resume continues from there")
+        raise
+    finally:
+        bar.close()
+        for env in envs + test_envs:
+            env.close()
+    run.write_config(config, counters["wall_s"], "finished")
+    return run
+
+
+def _train_epochs(config, task, run, agent, buffer, selector, envs, test_envs, rng, counters, rows, start, bar) -> None:
+    """Alg. 1's epochs until the budget is spent; each epoch ends by writing the run folder."""
     while counters["env_steps"] < config.steps:
         losses, reached, rollout_rows = [], [], []
         for _ in range(config.cycles_per_epoch):
@@ -296,11 +324,6 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
         run.write_progress(rows)
         run.append_rollouts(rollout_rows)
         bar.set_postfix(test_success=f"{test_success:.2f}")
-    bar.close()
-    for env in envs + test_envs:
-        env.close()
-    run.write_config(config, counters["wall_s"], "finished")
-    return run
 
 
 def config_fields() -> list:

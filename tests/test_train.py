@@ -63,10 +63,20 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         train(tiny_config(steps=500), tmp_path / "cut", progress_bar=False)
     assert len(read_progress(tmp_path / "cut" / "progress.csv")) == 2
+    status = json.loads((tmp_path / "cut" / "config.json").read_text())["status"]
+    assert status.startswith("interrupted; the checkpoint holds 200 env steps (2 epochs)")
     monkeypatch.setattr(train_module, "evaluate", real_evaluate)
     resumed = train(tiny_config(steps=500), tmp_path / "cut", resume=True, progress_bar=False)
     assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(full.progress_path)
     assert len(json.loads(resumed.config_path.read_text())["sessions"]) == 2
+    assert json.loads(resumed.config_path.read_text())["status"] == "finished"
+
+
+def test_recorded_command_can_be_typed_again(monkeypatch):
+    monkeypatch.setattr(train_module.sys, "argv", ["/somewhere/esm_lite/__main__.py", "train", "--out", "a b"])
+    assert train_module.invocation() == "python -m esm_lite train --out 'a b'"
+    monkeypatch.setattr(train_module.sys, "argv", ["benchmarks/fig3.py", "--seeds", "3"])
+    assert train_module.invocation() == "python benchmarks/fig3.py --seeds 3"
 
 
 def test_resume_can_extend_the_budget(tmp_path):
