@@ -2,6 +2,7 @@
 
     python benchmarks/foundation.py reach        # fetch-reach, UVFA, 3 seeds, 5,000 steps
     python benchmarks/foundation.py umaze        # point-umaze, UVFA, 100,000 steps
+    python benchmarks/foundation.py umaze --critic successor   # the same with the successor Q-net
     python benchmarks/foundation.py push         # fetch-push, 300,000 steps, 1 seed (long: run with nohup)
     python benchmarks/foundation.py throughput   # training env steps/s against env and update costs
 
@@ -58,12 +59,12 @@ def report_seeds(task: str, rows_by_seed: dict, levels=(0.5, 0.9)) -> None:
         print(f"{task}: median over {len(rows_by_seed)} seeds reaches {level} at {steps_to(steps, values, level)} steps")
 
 
-def reach(seeds=(0, 1, 2)) -> None:
-    report_seeds("fetch-reach", {s: run_or_resume("fetch-reach", s, steps=5000) for s in seeds})
+def reach(seeds=(0, 1, 2), critic="uvfa") -> None:
+    report_seeds("fetch-reach", {s: run_or_resume("fetch-reach", s, steps=5000, critic=critic) for s in seeds})
 
 
-def umaze(seeds=(0, 1, 2)) -> None:
-    report_seeds("point-umaze", {s: run_or_resume("point-umaze", s, steps=100_000) for s in seeds})
+def umaze(seeds=(0, 1, 2), critic="uvfa") -> None:
+    report_seeds("point-umaze", {s: run_or_resume("point-umaze", s, steps=100_000, critic=critic) for s in seeds})
 
 
 def push() -> None:
@@ -134,8 +135,11 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("which", choices=["reach", "umaze", "push", "throughput"])
     parser.add_argument("--task", default="fetch-push", help="task of the throughput benchmark")
+    parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach and umaze")
     args = parser.parse_args()
     if args.which == "throughput":
         throughput(args.task)
+    elif args.which == "push":
+        push()
     else:
-        {"reach": reach, "umaze": umaze, "push": push}[args.which]()
+        {"reach": reach, "umaze": umaze}[args.which](critic=args.critic)
