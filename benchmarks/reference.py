@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from esm_lite.tasks import get_task
-from esm_lite.train import git_commit, machine_info
+from esm_lite.train import git_commit, invocation, machine_info, read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "benchmarks" / "reference"
 SETTINGS = {
@@ -72,7 +72,7 @@ def reference_run(task_name: str, algo: str, seed: int, steps: int, eval_every: 
         policy_kwargs=dict(net_arch=net_arch), **kw)
     out.mkdir(parents=True, exist_ok=True)
     record = {"settings": dict(task=task_name, algo=algo, seed=seed, steps=steps, eval_every=eval_every, **kwargs),
-              "stable_baselines3": sb3.__version__, "command": " ".join(sys.argv), "commit": git_commit(),
+              "stable_baselines3": sb3.__version__, "command": invocation(), "commit": git_commit(),
               "machine": machine_info(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "status": "running"}
     (out / "config.json").write_text(json.dumps(record, indent=2))
     start = time.perf_counter()
@@ -101,11 +101,6 @@ def reference_run(task_name: str, algo: str, seed: int, steps: int, eval_every: 
     (out / "config.json").write_text(json.dumps(record, indent=2))
 
 
-def rows_of(path: Path) -> list[dict]:
-    with open(path, newline="") as fh:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
-
-
 def main(which: str, steps: int | None) -> None:
     s = SETTINGS[which]
     steps = steps or s["steps"]
@@ -115,7 +110,7 @@ def main(which: str, steps: int | None) -> None:
             and json.loads((out / "config.json").read_text())["settings"]["steps"] >= steps
         if not finished:
             reference_run(s["task"], s["algo"], seed, steps, s["eval_every"], s["kwargs"], out)
-        rows = rows_of(out / "progress.csv")
+        rows = read_progress(out / "progress.csv")
         hit = next((r for r in rows if r["test_success"] >= 0.9), None)
         print(f"{s['task']} SB3 {s['algo'].upper()}+HER seed {seed}: "
               + (f">=0.9 first at {hit['env_steps']:,.0f} steps, {hit['wall_s']:.1f} s" if hit else "never >=0.9")
