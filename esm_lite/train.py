@@ -221,6 +221,16 @@ def rollout_records(epoch: int, first_episode: int, episodes: dict) -> list[dict
     return rows
 
 
+def updates_after(config: TrainConfig, steps: int, counters: dict) -> int:
+    """Updates after a cycle that collected ``steps`` env steps: ``updates_per_cycle``, or with
+    ``updates_per_step`` > 0 that many per step, the fraction carried in ``counters``."""
+    if config.updates_per_step <= 0:
+        return config.updates_per_cycle
+    credit = counters.get("update_credit", 0.0) + config.updates_per_step * steps
+    counters["update_credit"] = credit - int(credit)
+    return int(credit)
+
+
 def evaluate(test_envs, task: Task, agent: DDPG, seed: int) -> float:
     """Test success: deterministic rollouts on desired goals, the same goals every epoch."""
     seeds = [reset_seed(seed, TEST_STREAM, i) for i in range(len(test_envs))]
@@ -300,7 +310,7 @@ def _train_epochs(config, task, run, agent, buffer, selector, envs, test_envs, r
             counters["episodes"] += len(envs)
             reached.extend(episodes["success"].tolist())
             bar.update(steps)
-            for _ in range(config.updates_per_cycle):
+            for _ in range(updates_after(config, steps, counters)):
                 batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task)
                            for _ in range(agent.batches_per_update)]
                 losses.append(agent.update(*batches))

@@ -219,3 +219,12 @@ def test_td_target_clipped_to_the_return_range(terminal, top):
     y = agent.td_target(batch).numpy()
     assert agent.max_return == pytest.approx(top)
     np.testing.assert_allclose(y, top)
+
+
+def test_updates_per_step_follow_the_env_steps(tmp_path):
+    """With --updates-per-step the update count tracks the env steps collected, fractions carried."""
+    config = TrainConfig.for_task("point-umaze", **{**TINY, "steps": 900, "updates_per_step": 0.3})
+    rows = read_progress(train(config, tmp_path / "run", progress_bar=False).progress_path)
+    for row in rows:
+        assert row["updates"] == int(0.3 * row["env_steps"] + 1e-9)
+    assert rows[-1]["updates"] != TINY["updates_per_cycle"] * rows[-1]["episodes"] / config.episodes_per_cycle
