@@ -168,6 +168,7 @@ def report(task: str) -> None:
 
 
 def main(argv=None) -> int:
+    global DATA
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("command", choices=("estimate", "run", "report"))
     parser.add_argument("--task", default="point-medium")
@@ -177,7 +178,10 @@ def main(argv=None) -> int:
                         help="also the baselines with the successor critic")
     parser.add_argument("--methods", nargs="+", default=None,
                         help="only these methods (folder names, e.g. her esm omega-successor)")
+    parser.add_argument("--data", type=Path, default=DATA,
+                        help="folder of TASK/METHOD/seedK runs to report on (default: data/fig2)")
     args = parser.parse_args(argv)
+    DATA = args.data
     if args.command == "estimate":
         estimate(args.task, args.steps, args.seeds, args.successor_baselines)
     elif args.command == "run":
