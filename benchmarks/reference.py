@@ -106,9 +106,8 @@ def main(which: str, steps: int | None) -> None:
     steps = steps or s["steps"]
     for seed in s["seeds"]:
         out = DATA / s["task"] / s["algo"] / f"seed{seed}"
-        finished = (out / "config.json").exists() and json.loads((out / "config.json").read_text()).get("status") == "finished" \
-            and json.loads((out / "config.json").read_text())["settings"]["steps"] >= steps
-        if not finished:
+        record = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
+        if not (record.get("status") == "finished" and record["settings"]["steps"] >= steps):
             reference_run(s["task"], s["algo"], seed, steps, s["eval_every"], s["kwargs"], out)
         rows = read_progress(out / "progress.csv")
         hit = next((r for r in rows if r["test_success"] >= 0.9), None)

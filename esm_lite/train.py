@@ -275,8 +275,49 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     bar = tqdm(total=config.steps, initial=min(counters["env_steps"], config.steps), unit="step",
                desc=f"{config.task} {config.critic}/{config.goals} seed {config.seed}",
                disable=not progress_bar, dynamic_ncols=True)
-    try:
-        _train_epochs(config, task, run, agent, buffer, selector, envs, test_envs, rng, counters, rows, start, bar)
+    try:  # Alg. 1's epochs until the budget is spent; each epoch ends by writing the run folder
+        while counters["env_steps"] < config.steps:
+            losses, reached, rollout_rows = [], [], []
+            for _ in range(config.cycles_per_epoch):
+                seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(len(envs))]
+                choose = lambda desired: selector.behavior_goals(desired, buffer, agent, rng)  # noqa: E731
+                episodes = rollout(envs, task, agent, seeds, choose, rng)
+                for i, L in enumerate(episodes["length"]):
+                    buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
+                                         episodes["actions"][i, :L], episodes["goals"][i],
+                                         episodes["desired"][i], bool(episodes["success"][i]))
+                    agent.obs_norm.update(episodes["obs"][i, : L + 1])
+                    agent.goal_norm.update(np.concatenate([episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]))
+                rollout_rows += rollout_records(counters["epoch"] + 1, counters["episodes"], episodes)
+                steps = int(episodes["length"].sum())
+                counters["env_steps"] += steps
+                counters["episodes"] += len(envs)
+                reached.extend(episodes["success"].tolist())
+                bar.update(steps)
+                for _ in range(updates_after(config, steps, counters)):
+                    batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task)
+                               for _ in range(agent.batches_per_update)]
+                    losses.append(agent.update(*batches))
+                    counters["updates"] += 1
+                if config.target_update == "cycle":
+                    agent.update_targets()
+            counters["epoch"] += 1
+            test_success = evaluate(test_envs, task, agent, config.seed)
+            counters["wall_s"] = time.perf_counter() - start
+            rows.append({
+                **{k: counters[k] for k in ("epoch", "env_steps", "episodes", "updates")},
+                "test_success": test_success,
+                "behavior_success": float(np.mean(reached)),
+                "critic_loss": float(np.mean([l["critic_loss"] for l in losses])) if losses else float("nan"),
+                "actor_loss": float(np.mean([l["actor_loss"] for l in losses])) if losses else float("nan"),
+                "wall_s": round(counters["wall_s"], 3),
+            })
+            run.save_checkpoint({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
+                                 "selector": selector.state_dict(), "rng": rng.bit_generator.state,
+                                 "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows})
+            run.write_progress(rows)
+            run.append_rollouts(rollout_rows)
+            bar.set_postfix(test_success=f"{test_success:.2f}")
     except BaseException:  # Ctrl-C or an error: the checkpoint holds the last finished epoch
         saved = int(rows[-1]["env_steps"]) if rows else 0
         run.write_config(config, counters["wall_s"], f"interrupted; the checkpoint holds {saved} env steps "
@@ -288,52 +329,6 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
             env.close()
     run.write_config(config, counters["wall_s"], "finished")
     return run
-
-
-def _train_epochs(config, task, run, agent, buffer, selector, envs, test_envs, rng, counters, rows, start, bar) -> None:
-    """Alg. 1's epochs until the budget is spent; each epoch ends by writing the run folder."""
-    while counters["env_steps"] < config.steps:
-        losses, reached, rollout_rows = [], [], []
-        for _ in range(config.cycles_per_epoch):
-            seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(len(envs))]
-            choose = lambda desired: selector.behavior_goals(desired, buffer, agent, rng)  # noqa: E731
-            episodes = rollout(envs, task, agent, seeds, choose, rng)
-            for i, L in enumerate(episodes["length"]):
-                buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
-                                     episodes["actions"][i, :L], episodes["goals"][i],
-                                     episodes["desired"][i], bool(episodes["success"][i]))
-                agent.obs_norm.update(episodes["obs"][i, : L + 1])
-                agent.goal_norm.update(np.concatenate([episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]))
-            rollout_rows += rollout_records(counters["epoch"] + 1, counters["episodes"], episodes)
-            steps = int(episodes["length"].sum())
-            counters["env_steps"] += steps
-            counters["episodes"] += len(envs)
-            reached.extend(episodes["success"].tolist())
-            bar.update(steps)
-            for _ in range(updates_after(config, steps, counters)):
-                batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task)
-                           for _ in range(agent.batches_per_update)]
-                losses.append(agent.update(*batches))
-                counters["updates"] += 1
-            if config.target_update == "cycle":
-                agent.update_targets()
-        counters["epoch"] += 1
-        test_success = evaluate(test_envs, task, agent, config.seed)
-        counters["wall_s"] = time.perf_counter() - start
-        rows.append({
-            **{k: counters[k] for k in ("epoch", "env_steps", "episodes", "updates")},
-            "test_success": test_success,
-            "behavior_success": float(np.mean(reached)),
-            "critic_loss": float(np.mean([l["critic_loss"] for l in losses])) if losses else float("nan"),
-            "actor_loss": float(np.mean([l["actor_loss"] for l in losses])) if losses else float("nan"),
-            "wall_s": round(counters["wall_s"], 3),
-        })
-        run.save_checkpoint({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
-                             "selector": selector.state_dict(), "rng": rng.bit_generator.state,
-                             "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows})
-        run.write_progress(rows)
-        run.append_rollouts(rollout_rows)
-        bar.set_postfix(test_success=f"{test_success:.2f}")
 
 
 def config_fields() -> list:

@@ -248,25 +248,13 @@ def test_fig2_and_fig4_are_drawn_from_data(tmp_path, name):
 
 
 @pytest.mark.parametrize("name, critic", [("omega", "uvfa"), ("esm", "successor")])
-def test_resumed_selector_run_equals_uninterrupted(tmp_path, monkeypatch, name, critic):
-    import esm_lite.train as train_module
+def test_resumed_selector_run_equals_uninterrupted(tmp_path, interrupted_run, name, critic):
     from esm_lite.train import read_progress
     config = TrainConfig.for_task("point-umaze", critic=critic, goals=name, steps=1500, cycles_per_epoch=1,
                                   updates_per_cycle=2, batch_size=16, hidden=16, layers=1, n=16, k=4,
                                   n_g=8, k_g=2, selector_warmup=2)
     full = train(config, tmp_path / "full", progress_bar=False)
-    real_evaluate, calls = train_module.evaluate, []
-
-    def crash_in_third_epoch(*args, **kwargs):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real_evaluate(*args, **kwargs)
-
-    monkeypatch.setattr(train_module, "evaluate", crash_in_third_epoch)
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path / "cut", progress_bar=False)
-    monkeypatch.setattr(train_module, "evaluate", real_evaluate)
+    interrupted_run(config, tmp_path / "cut")
     resumed = train(config, tmp_path / "cut", resume=True, progress_bar=False)
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
     assert strip(read_progress(resumed.progress_path)) == strip(read_progress(full.progress_path))

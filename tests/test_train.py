@@ -48,24 +48,12 @@ def test_same_seed_same_progress(tmp_path, task):
     assert rows_without_wall_clock(a.progress_path) != rows_without_wall_clock(c.progress_path)
 
 
-def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, monkeypatch):
+def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, interrupted_run):
     full = train(tiny_config(steps=500), tmp_path / "full", progress_bar=False)
-
-    real_evaluate, calls = train_module.evaluate, []
-
-    def crash_in_third_epoch(*args, **kwargs):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt  # as if the machine went down mid-epoch
-        return real_evaluate(*args, **kwargs)
-
-    monkeypatch.setattr(train_module, "evaluate", crash_in_third_epoch)
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny_config(steps=500), tmp_path / "cut", progress_bar=False)
+    interrupted_run(tiny_config(steps=500), tmp_path / "cut")
     assert len(read_progress(tmp_path / "cut" / "progress.csv")) == 2
     status = json.loads((tmp_path / "cut" / "config.json").read_text())["status"]
     assert status.startswith("interrupted; the checkpoint holds 200 env steps (2 epochs)")
-    monkeypatch.setattr(train_module, "evaluate", real_evaluate)
     resumed = train(tiny_config(steps=500), tmp_path / "cut", resume=True, progress_bar=False)
     assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(full.progress_path)
     assert len(json.loads(resumed.config_path.read_text())["sessions"]) == 2
@@ -146,7 +134,7 @@ def test_agent_learns_something_on_fetch_reach(tmp_path):
     assert max(r["test_success"] for r in read_progress(run.progress_path)) >= 0.5
 
 
-def test_rollouts_csv_records_every_rollout_and_survives_resume(tmp_path, monkeypatch):
+def test_rollouts_csv_records_every_rollout_and_survives_resume(tmp_path, interrupted_run):
     full = train(tiny_config(steps=300), tmp_path / "full", progress_bar=False)
     with open(full.rollouts_path) as fh:
         rows = list(csv.DictReader(fh))
@@ -155,18 +143,7 @@ def test_rollouts_csv_records_every_rollout_and_survives_resume(tmp_path, monkey
     # HER: the behaviour goal is the desired goal
     assert all(r["bg_0"] == r["dg_0"] for r in rows)
 
-    real_evaluate, calls = train_module.evaluate, []
-
-    def crash(*args, **kwargs):
-        calls.append(1)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real_evaluate(*args, **kwargs)
-
-    monkeypatch.setattr(train_module, "evaluate", crash)
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny_config(steps=300), tmp_path / "cut", progress_bar=False)
-    monkeypatch.setattr(train_module, "evaluate", real_evaluate)
+    interrupted_run(tiny_config(steps=300), tmp_path / "cut", epoch=2)
     resumed = train(tiny_config(steps=300), tmp_path / "cut", resume=True, progress_bar=False)
     assert resumed.rollouts_path.read_text() == full.rollouts_path.read_text()
 
