@@ -39,11 +39,12 @@ from torch import nn
 from .normalizer import Normalizer
 
 
-def mlp(n_in: int, n_out: int, hidden: int, layers: int) -> nn.Sequential:
-    """``layers`` hidden ReLU layers of width ``hidden``, then a linear output."""
+def mlp(n_in: int, n_out: int, hidden: int, layers: int, layer_norm: bool = False) -> nn.Sequential:
+    """``layers`` hidden ReLU layers of width ``hidden`` (each with a LayerNorm before its
+    ReLU when ``layer_norm``), then a linear output."""
     mods, d = [], n_in
     for _ in range(layers):
-        mods += [nn.Linear(d, hidden), nn.ReLU()]
+        mods += [nn.Linear(d, hidden), *([nn.LayerNorm(hidden)] if layer_norm else []), nn.ReLU()]
         d = hidden
     mods.append(nn.Linear(d, n_out))
     return nn.Sequential(*mods)
@@ -64,9 +65,9 @@ class Actor(nn.Module):
 class UVFACritic(nn.Module):
     """Fig. 1(a): one monolithic network Q(s, g, a)."""
 
-    def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, max_action=1.0):
+    def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, max_action=1.0, layer_norm=False):
         super().__init__()
-        self.net = mlp(obs_dim + goal_dim + act_dim, 1, hidden, layers)
+        self.net = mlp(obs_dim + goal_dim + act_dim, 1, hidden, layers, layer_norm)
         self.max_action = max_action
 
     def forward(self, obs, goal, action, phi_obs=None):
@@ -90,10 +91,10 @@ class SuccessorCritic(nn.Module):
     """
 
     def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, dim, max_action=1.0,
-                 unit_features=True):
+                 unit_features=True, layer_norm=False):
         super().__init__()
-        self.psi_net = mlp(obs_dim + act_dim, dim, hidden, layers)
-        self.phi_net = mlp(obs_dim + goal_dim, dim, hidden, layers)
+        self.psi_net = mlp(obs_dim + act_dim, dim, hidden, layers, layer_norm)
+        self.phi_net = mlp(obs_dim + goal_dim, dim, hidden, layers, layer_norm)
         self.max_action, self.unit_features = max_action, unit_features
 
     def _head(self, x):
@@ -138,8 +139,8 @@ class DDPG:
         s = self.settings
         if s.critic == "successor":
             return SuccessorCritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, s.successor_dim,
-                                   self.max_action, bool(s.unit_features))
-        return UVFACritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, self.max_action)
+                                   self.max_action, bool(s.unit_features), bool(s.layer_norm))
+        return UVFACritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, self.max_action, bool(s.layer_norm))
 
     @property
     def successor(self) -> bool:
@@ -192,13 +193,24 @@ class DDPG:
         """Top of the reachable return range: 1 when success ends the episode, else 1/(1-gamma)."""
         return 1.0 if self.settings.terminal_on_success else 1.0 / (1.0 - self.settings.gamma)
 
+    def target_action(self, o2, g) -> torch.Tensor:
+        """pi'(s', g), with TD3's target policy smoothing when ``target_noise`` > 0: clipped
+        Gaussian noise (std ``target_noise``, at most 2.5 std) on the action, as a fraction of
+        the action range."""
+        action = self.actor_target(o2, g)
+        sigma = self.settings.target_noise
+        if sigma > 0:
+            noise = (torch.randn_like(action) * sigma).clamp(-2.5 * sigma, 2.5 * sigma)
+            action = (action + noise * self.max_action).clamp(-self.max_action, self.max_action)
+        return action
+
     def td_target(self, batch: dict) -> torch.Tensor:
         """Eq. (3)'s target, clipped to the reachable return range [0, max_return]:
         y = r + gamma (1 - r) Q'(s', g, pi'(s', g)) when success ends the episode, else
         y = r + gamma Q'(s', g, pi'(s', g))."""
         with torch.no_grad():
             o2, g = self.inputs(batch["next_obs"], batch["goal"])
-            q_next = self.critic_target(o2, g, self.actor_target(o2, g), self.phi_inputs(batch)[1])
+            q_next = self.critic_target(o2, g, self.target_action(o2, g), self.phi_inputs(batch)[1])
             r = torch.as_tensor(batch["reward"])
             alive = 1.0 - r if self.settings.terminal_on_success else torch.ones_like(r)
             return (r + self.settings.gamma * alive * q_next).clamp(0.0, self.max_return)

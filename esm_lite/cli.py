@@ -1,4 +1,4 @@
-"""Command line: ``python -m esm_lite train ...`` and ``python -m esm_lite figure NAME``."""
+"""Command line: ``python -m esm_lite train | sweep | report | figure``."""
 from __future__ import annotations
 
 import argparse
@@ -11,14 +11,21 @@ from .train import config_fields, train
 RUN_IDENTITY = ("task", "critic", "goals", "steps", "seed")
 
 
-def _add_train_options(parser: argparse.ArgumentParser) -> None:
+def _add_settings(parser: argparse.ArgumentParser, exclude=()) -> None:
+    """One option per TrainConfig field (its help text from the field)."""
     for f in config_fields():
+        if f.name in exclude:
+            continue
         kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
         default = f" (default: {f.default})"
         if f.name not in RUN_IDENTITY:
             default = f" (default: {f.default}, unless the task sets its own)"
         parser.add_argument(f"--{_flag(f.name)}", dest=f.name, type=kind, default=None,
                             choices=f.metadata.get("choices"), help=f.metadata["help"] + default)
+
+
+def _add_train_options(parser: argparse.ArgumentParser) -> None:
+    _add_settings(parser)
     parser.add_argument("--out", default=None,
                         help="run folder (default: runs/TASK/CRITIC-GOALS/seedSEED)")
     parser.add_argument("--resume", action="store_true",
@@ -30,6 +37,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m esm_lite", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_train_options(sub.add_parser("train", help="train one agent (Alg. 1) into a run folder"))
+    sweep = sub.add_parser("sweep", help="many runs: every --grid combination times every seed, "
+                           "on a local process pool or on Ray")
+    _add_settings(sweep, exclude=("seed",))
+    sweep.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of every grid point (default: 0)")
+    sweep.add_argument("--grid", action="append", metavar="KEY=V1,V2",
+                       help="a setting and its values (any TrainConfig field; repeat for more keys)")
+    sweep.add_argument("--out", required=True, help="sweep folder: one run folder OUT/SETTING/seedK per job")
+    sweep.add_argument("--backend", choices=("local", "ray"), default="local",
+                       help="local: a pool of worker processes (default); ray: Ray tasks")
+    sweep.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
+    sweep.add_argument("--address", default=None, help="with --backend ray: an existing Ray cluster "
+                       "(default: start one on this machine)")
+    sweep.add_argument("--dry-run", action="store_true", help="list the jobs and what each would do, run none")
+    sweep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    rep = sub.add_parser("report", help="a table per setting of the runs in a sweep folder; writes DIR/summary.csv")
+    rep.add_argument("folder", help="the --out folder of a sweep (or any folder of run folders)")
     fig = sub.add_parser("figure", help="draw a figure of the paper from the runs stored in data/")
     fig.add_argument("name", help="which figure: " + ", ".join(FIGURES))
     fig.add_argument("--task", default=None, help="the task, for figures drawn per task")
@@ -55,10 +78,47 @@ def draw_figure(args) -> int:
     return 0
 
 
+def sweep_command(args) -> int:
+    from .sweep import parse_grid, plan, run_sweep
+
+    settings = {f.name: getattr(args, f.name) for f in config_fields() if f.name != "seed"}
+    try:
+        jobs = plan(settings, parse_grid(args.grid), args.seeds, args.out)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if args.dry_run:
+        for job in jobs:
+            print(f"{job.action:6s} {job.out}")
+        return 0
+    failed = run_sweep(jobs, args.backend, args.workers, args.address, progress_bar=not args.no_progress)
+    for job, error in failed:
+        print(f"error: {job.out}: {error}", file=sys.stderr)
+    print(f"{len(jobs) - len(failed)} of {len(jobs)} runs finished in {args.out}; "
+          f"summary: python -m esm_lite report {args.out}")
+    return 1 if failed else 0
+
+
+def report_command(args) -> int:
+    from .sweep import report
+
+    try:
+        print(report(args.folder))
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"one row per run: {args.folder}/summary.csv")
+    return 0
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "figure":
         return draw_figure(args)
+    if args.command == "sweep":
+        return sweep_command(args)
+    if args.command == "report":
+        return report_command(args)
     if args.command == "train":
         settings = {f.name: getattr(args, f.name) for f in config_fields()}
         task = settings.pop("task") or TrainConfig.task

@@ -14,7 +14,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .train import read_progress
+from .runs import read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 LABELS = {"uvfa": "UVFA critic", "successor": "successor Q-net (ours)", "her": "HER",

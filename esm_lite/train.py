@@ -1,4 +1,4 @@
-"""The training loop in the shape of Alg. 1, and runs on disk.
+"""The training loop in the shape of Alg. 1.
 
     for each epoch:
         for each cycle:
@@ -7,26 +7,16 @@
             updates_per_cycle updates on HER batches   # lines 10-17
         deterministic evaluation on desired goals
 
-A run lives in one folder: ``config.json`` (settings, seed, commit, machine, command),
-``progress.csv`` (a row per epoch, written as it ends), ``rollouts.csv`` (a row per
-training rollout: its behaviour goal, desired goal and whether it reached the behaviour
-goal, for Fig. 4) and ``checkpoint.pt`` (everything needed to continue, rewritten after
-every epoch). ``resume=True`` continues from the
-checkpoint; environment resets are seeded by episode number, so a resumed run gives the
+A run is written to one folder (``esm_lite.runs``): config.json, progress.csv,
+rollouts.csv and checkpoint.pt, rewritten after every epoch. ``resume=True`` continues
+from the checkpoint; environment resets are seeded by episode number, so a resumed run gives the
 same rows as an uninterrupted one.
 """
 from __future__ import annotations
 
-import csv
-import json
 import os
-import platform
-import shlex
-import subprocess
-import sys
 import time
 from dataclasses import fields
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -36,11 +26,10 @@ from .agent import DDPG
 from .buffer import EpisodeBuffer
 from .config import TrainConfig
 from .goals import make_selector
+from .runs import COLUMNS, Run, git_commit, invocation, machine_info, read_progress  # noqa: F401 (re-exported)
 from .tasks import Task, get_task
 from .utils import set_seed
 
-COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavior_success",
-           "critic_loss", "actor_loss", "wall_s"]
 TRAIN_STREAM, TEST_STREAM = 0, 1  # seed streams of environment resets
 
 
@@ -82,124 +71,6 @@ def rollout(envs, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dic
                 success=success)
 
 
-def invocation() -> str:
-    """The command line that started this process, as one would type it again."""
-    argv = list(sys.argv)
-    if argv and Path(argv[0]).name == "__main__.py" and Path(argv[0]).parent.name == "esm_lite":
-        argv = ["python", "-m", "esm_lite", *argv[1:]]
-    elif argv and argv[0].endswith(".py"):
-        argv = ["python", *argv]
-    return " ".join(shlex.quote(a) for a in argv)
-
-
-def machine_info() -> dict:
-    return {"node": platform.node(), "platform": platform.platform(), "processor": platform.processor(),
-            "cpus": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__}
-
-
-def git_commit() -> str:
-    """HEAD of the repository this package lives in, with ``-dirty`` for uncommitted changes."""
-    here = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                                text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
-                               capture_output=True, text=True).stdout.strip()
-        return commit + ("-dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-class Run:
-    """One run folder: config.json, progress.csv and checkpoint.pt."""
-
-    def __init__(self, out: str | os.PathLike):
-        self.dir = Path(out)
-        self.config_path = self.dir / "config.json"
-        self.progress_path = self.dir / "progress.csv"
-        self.checkpoint_path = self.dir / "checkpoint.pt"
-        self.rollouts_path = self.dir / "rollouts.csv"
-
-    def exists(self) -> bool:
-        return self.config_path.exists()
-
-    def check_can_start(self, config: TrainConfig, resume: bool) -> None:
-        """Refuse, before any work, a run folder that would be overwritten or mixed."""
-        if self.exists() and not resume:
-            raise ValueError(f"run folder {self.dir} already holds a run: pass --resume to continue "
-                             "it, or choose another --out")
-        if resume and not self.exists():
-            raise ValueError(f"--resume: no run in {self.dir} (no config.json); drop --resume to start one")
-        if resume:
-            stored = json.loads(self.config_path.read_text())["settings"]
-            defaults = {f.name: f.default for f in fields(TrainConfig)}  # settings added since
-            differ = [f"{k}: {stored.get(k, defaults[k])!r} -> {v!r}" for k, v in config.to_dict().items()
-                      if k != "steps" and stored.get(k, defaults[k]) != v]
-            if differ:
-                raise ValueError(f"--resume with other settings than the run in {self.dir} "
-                                 f"({'; '.join(differ)}); only --steps may change on resume")
-
-    def write_config(self, config: TrainConfig, wall_s: float, status: str) -> None:
-        """config.json: settings and provenance; every invocation appends a session."""
-        record = json.loads(self.config_path.read_text()) if self.exists() else {"sessions": []}
-        session = {"command": invocation(), "commit": git_commit(), "machine": machine_info(),
-                   "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        if status == "running":
-            record["sessions"].append(session)
-        record.update(settings=config.to_dict(), seed=config.seed, status=status, wall_s=round(wall_s, 2))
-        self.dir.mkdir(parents=True, exist_ok=True)
-        _atomic_write_text(self.config_path, json.dumps(record, indent=2))
-
-    def write_progress(self, rows: list[dict]) -> None:
-        tmp = self.progress_path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
-        os.replace(tmp, self.progress_path)
-
-    def append_rollouts(self, rows: list[dict]) -> None:
-        """Add rows to rollouts.csv (header first if new)."""
-        new = not self.rollouts_path.exists()
-        with open(self.rollouts_path, "a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            if new:
-                writer.writeheader()
-            writer.writerows(rows)
-
-    def truncate_rollouts(self, n_episodes: int) -> None:
-        """Keep the rows of the first ``n_episodes`` rollouts (those the checkpoint holds)."""
-        if not self.rollouts_path.exists():
-            return
-        with open(self.rollouts_path, newline="") as fh:
-            rows = [r for r in csv.DictReader(fh) if int(r["episode"]) < n_episodes]
-        self.rollouts_path.unlink()
-        if rows:
-            self.append_rollouts(rows)
-
-    def save_checkpoint(self, state: dict) -> None:
-        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.checkpoint_path)
-
-    def load_checkpoint(self) -> dict | None:
-        if not self.checkpoint_path.exists():
-            return None
-        return torch.load(self.checkpoint_path, weights_only=False)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def read_progress(path: str | os.PathLike) -> list[dict]:
-    """The rows of a progress.csv as dicts of floats."""
-    with open(path, newline="") as fh:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-
-
 def make_agent(config: TrainConfig, env) -> DDPG:
     """The DDPG agent for this config and environment (the critic chosen by ``config.critic``)."""
     space = env.observation_space
@@ -237,8 +108,10 @@ def evaluate(test_envs, task: Task, agent: DDPG, seed: int) -> float:
     return float(rollout(test_envs, task, agent, seeds, lambda desired: desired)["success"].mean())
 
 
-def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> Run:
-    """Train one agent by Alg. 1 and write the run folder ``out``; return the Run."""
+def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
+          command: str | None = None) -> Run:
+    """Train one agent by Alg. 1 and write the run folder ``out``; return the Run.
+    ``command`` is recorded as what started it (default: this process's command line)."""
     config.validate()
     run = Run(out)
     run.check_can_start(config, resume)
@@ -268,7 +141,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
         rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
         counters, rows = state["counters"], state["rows"]
-    run.write_config(config, counters["wall_s"], "running")
+    run.write_config(config, counters["wall_s"], "running", command)
     run.write_progress(rows)
     run.truncate_rollouts(counters["episodes"])
     start = time.perf_counter() - counters["wall_s"]

@@ -5,7 +5,7 @@ import re
 import numpy as np
 import pytest
 
-import esm_lite.train as train_module
+import esm_lite.runs as runs_module
 from esm_lite.cli import main
 from esm_lite.config import TrainConfig
 from esm_lite.train import COLUMNS, read_progress, train
@@ -61,10 +61,10 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, interrupted_run
 
 
 def test_recorded_command_can_be_typed_again(monkeypatch):
-    monkeypatch.setattr(train_module.sys, "argv", ["/somewhere/esm_lite/__main__.py", "train", "--out", "a b"])
-    assert train_module.invocation() == "python -m esm_lite train --out 'a b'"
-    monkeypatch.setattr(train_module.sys, "argv", ["benchmarks/fig3.py", "--seeds", "3"])
-    assert train_module.invocation() == "python benchmarks/fig3.py --seeds 3"
+    monkeypatch.setattr(runs_module.sys, "argv", ["/somewhere/esm_lite/__main__.py", "train", "--out", "a b"])
+    assert runs_module.invocation() == "python -m esm_lite train --out 'a b'"
+    monkeypatch.setattr(runs_module.sys, "argv", ["benchmarks/fig3.py", "--seeds", "3"])
+    assert runs_module.invocation() == "python benchmarks/fig3.py --seeds 3"
 
 
 def test_resume_can_extend_the_budget(tmp_path):
