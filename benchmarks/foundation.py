@@ -1,13 +1,15 @@
 """Benchmarks of the DDPG+HER foundation; prints measured figures (not a test).
 
-    python benchmarks/foundation.py reach        # fetch-reach, UVFA, 3 seeds, 5,000 steps
-    python benchmarks/foundation.py umaze        # point-umaze, UVFA, 100,000 steps
+    python benchmarks/foundation.py reach        # fetch-reach, UVFA, seeds 0-2, 5,000 steps
+    python benchmarks/foundation.py umaze        # point-umaze, UVFA, seeds 0-4, 40,000 steps
     python benchmarks/foundation.py umaze --critic successor   # the same with the successor Q-net
     python benchmarks/foundation.py push         # fetch-push, 300,000 steps, 1 seed (long: run with nohup)
     python benchmarks/foundation.py throughput   # training env steps/s against env and update costs
 
-Runs are written under data/benchmarks/TASK/uvfa-her/seedK/ (with their config.json
-provenance) and resumed if they exist, so an interrupted benchmark continues.
+reach, umaze and push are sweep declarations (``esm_lite.sweep.Sweep``): each prints the
+``python -m esm_lite sweep`` command it equals, runs what is not finished into
+data/benchmarks/TASK/CRITIC-her/seedK/ (continuing interrupted runs), then prints the
+``python -m esm_lite report`` table of that folder.
 """
 from __future__ import annotations
 
@@ -20,60 +22,22 @@ import numpy as np
 import torch
 
 from esm_lite.config import TrainConfig
-from esm_lite.figures import steps_to
+from esm_lite.sweep import Sweep
 from esm_lite.tasks import get_task
-from esm_lite.train import Run, make_agent, read_progress, train
+from esm_lite.train import make_agent, read_progress, train
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "benchmarks"
+REPORT_SEEDS = (0, 1, 2, 3, 4)  # the maze defaults were tuned on seeds 100-102, never on these
 
 
-def run_or_resume(task: str, seed: int, **settings) -> list[dict]:
-    """Train (or finish) data/benchmarks/TASK/uvfa-her/seedK and return its rows."""
-    config = TrainConfig.for_task(task, seed=seed, **settings)
-    out = DATA / task / f"{config.critic}-{config.goals}" / f"seed{seed}"
-    run = Run(out)
-    done = run.exists() and run.progress_path.exists() and read_progress(run.progress_path) \
-        and read_progress(run.progress_path)[-1]["env_steps"] >= config.steps
-    if not done:
-        train(config, out, resume=run.exists(), progress_bar=sys.stderr.isatty())
-    return read_progress(run.progress_path)
-
-
-def first_reaching(rows: list[dict], level: float):
-    hit = [r for r in rows if r["test_success"] >= level]
-    return (hit[0]["env_steps"], hit[0]["wall_s"]) if hit else (None, None)
-
-
-def report_seeds(task: str, rows_by_seed: dict, levels=(0.5, 0.9)) -> None:
-    for seed, rows in rows_by_seed.items():
-        parts = []
-        for level in levels:
-            steps, wall = first_reaching(rows, level)
-            parts.append(f">={level}: " + (f"{steps:,.0f} steps, {wall:.1f} s" if steps else "not reached"))
-        print(f"{task} seed {seed}: " + "; ".join(parts) + f"; final {rows[-1]['test_success']:.2f} "
-              f"at {rows[-1]['env_steps']:,.0f} steps, run {rows[-1]['wall_s']:.1f} s")
-    n = min(len(r) for r in rows_by_seed.values())
-    steps = np.array([r["env_steps"] for r in next(iter(rows_by_seed.values()))[:n]])
-    values = np.array([[r["test_success"] for r in rows[:n]] for rows in rows_by_seed.values()])
-    for level in levels:
-        print(f"{task}: median over {len(rows_by_seed)} seeds reaches {level} at {steps_to(steps, values, level)} steps")
-
-
-def reach(seeds=(0, 1, 2), critic="uvfa") -> None:
-    report_seeds("fetch-reach", {s: run_or_resume("fetch-reach", s, steps=5000, critic=critic) for s in seeds})
-
-
-def umaze(seeds=(0, 1, 2), critic="uvfa") -> None:
-    report_seeds("point-umaze", {s: run_or_resume("point-umaze", s, steps=100_000, critic=critic) for s in seeds})
-
-
-def push() -> None:
-    rows = run_or_resume("fetch-push", 0, steps=300_000)
-    for mark in (50_000, 100_000, 150_000, 200_000, 250_000, 300_000):
-        row = min(rows, key=lambda r: abs(r["env_steps"] - mark))
-        print(f"fetch-push seed 0: test success {row['test_success']:.2f} at {row['env_steps']:,.0f} steps "
-              f"({row['wall_s'] / 60:.1f} min)")
-    report_seeds("fetch-push", {0: rows}, levels=(0.5, 0.8))
+def sweeps(critic: str = "uvfa") -> dict[str, Sweep]:
+    """The benchmarks as sweep declarations (each one ``python -m esm_lite sweep`` command)."""
+    return {
+        "reach": Sweep(str(DATA / "fetch-reach"), dict(task="fetch-reach", critic=critic, steps=5000)),
+        "umaze": Sweep(str(DATA / "point-umaze"), dict(task="point-umaze", critic=critic, steps=40_000),
+                       seeds=REPORT_SEEDS),
+        "push": Sweep(str(DATA / "fetch-push"), dict(task="fetch-push", critic=critic, steps=300_000), seeds=(0,)),
+    }
 
 
 def env_step_rate(task_name: str, seconds: float = 3.0) -> float:
@@ -135,11 +99,12 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("which", choices=["reach", "umaze", "push", "throughput"])
     parser.add_argument("--task", default="fetch-push", help="task of the throughput benchmark")
-    parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach and umaze")
+    parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach, umaze and push")
+    parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
     args = parser.parse_args()
     if args.which == "throughput":
         throughput(args.task)
-    elif args.which == "push":
-        push()
     else:
-        {"reach": reach, "umaze": umaze}[args.which](critic=args.critic)
+        sweep = sweeps(args.critic)[args.which]
+        print(f"the same as: {sweep.command()}")
+        print(sweep.run(workers=args.workers, progress_bar=sys.stderr.isatty()))

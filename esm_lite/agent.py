@@ -128,12 +128,23 @@ class DDPG:
         self.critic_target = self.make_critic(obs_dim, goal_dim, act_dim)
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.critic_target.load_state_dict(self.critic.state_dict())
+        critics = [self.critic]
+        if s.twin_q:  # TD3's clipped double Q: a second critic, the target is the smaller of the two
+            self.critic2 = self.make_critic(obs_dim, goal_dim, act_dim)
+            self.critic2_target = self.make_critic(obs_dim, goal_dim, act_dim)
+            self.critic2_target.load_state_dict(self.critic2.state_dict())
+            critics.append(self.critic2)
+        self.critics = critics
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=s.actor_lr)
         if self.successor:  # one optimiser per block, so each step moves only its block
-            self.psi_opt = torch.optim.Adam(self.critic.psi_net.parameters(), lr=s.critic_lr)
-            self.phi_opt = torch.optim.Adam(self.critic.phi_net.parameters(), lr=s.critic_lr)
+            self.psi_opt = torch.optim.Adam(self.block_parameters("psi"), lr=s.critic_lr)
+            self.phi_opt = torch.optim.Adam(self.block_parameters("phi"), lr=s.critic_lr)
         else:
-            self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=s.critic_lr)
+            self.critic_opt = torch.optim.Adam([p for c in critics for p in c.parameters()], lr=s.critic_lr)
+
+    def block_parameters(self, block: str) -> list:
+        """The parameters of one successor block (theta_1 "psi" or theta_2 "phi"), of every critic."""
+        return [p for c in self.critics for p in getattr(c, f"{block}_net").parameters()]
 
     def make_critic(self, obs_dim, goal_dim, act_dim) -> nn.Module:
         s = self.settings
@@ -210,16 +221,19 @@ class DDPG:
         y = r + gamma Q'(s', g, pi'(s', g))."""
         with torch.no_grad():
             o2, g = self.inputs(batch["next_obs"], batch["goal"])
-            q_next = self.critic_target(o2, g, self.target_action(o2, g), self.phi_inputs(batch)[1])
+            a2, phi_next = self.target_action(o2, g), self.phi_inputs(batch)[1]
+            q_next = self.critic_target(o2, g, a2, phi_next)
+            if self.settings.twin_q:
+                q_next = torch.minimum(q_next, self.critic2_target(o2, g, a2, phi_next))
             r = torch.as_tensor(batch["reward"])
             alive = 1.0 - r if self.settings.terminal_on_success else torch.ones_like(r)
             return (r + self.settings.gamma * alive * q_next).clamp(0.0, self.max_return)
 
     def critic_loss(self, batch: dict) -> torch.Tensor:
-        """Squared TD error of Eq. (3)."""
+        """Squared TD error of Eq. (3) (with ``twin_q``, the mean over both critics)."""
         o, g = self.inputs(batch["obs"], batch["goal"])
-        q = self.critic(o, g, torch.as_tensor(batch["action"]), self.phi_inputs(batch)[0])
-        return ((q - self.td_target(batch)) ** 2).mean()
+        a, phi_obs, y = torch.as_tensor(batch["action"]), self.phi_inputs(batch)[0], self.td_target(batch)
+        return sum(((c(o, g, a, phi_obs) - y) ** 2).mean() for c in self.critics) / len(self.critics)
 
     def actor_loss(self, batch: dict) -> torch.Tensor:
         """-Q(s, g, pi(s, g)) plus the action L2 penalty: Eq. (5) for either critic."""
@@ -231,11 +245,12 @@ class DDPG:
     def block_step(self, block: str, batch: dict) -> float:
         """One constrained step of one successor block ("psi": theta_1, "phi": theta_2) on the
         TD error of Eq. (3), its gradient clipped to norm ``grad_clip``; returns the loss."""
-        net, opt = {"psi": (self.critic.psi_net, self.psi_opt), "phi": (self.critic.phi_net, self.phi_opt)}[block]
+        opt = {"psi": self.psi_opt, "phi": self.phi_opt}[block]
         loss = self.critic_loss(batch)
-        self.critic.zero_grad()
+        for critic in self.critics:
+            critic.zero_grad()
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), self.settings.grad_clip)
+        torch.nn.utils.clip_grad_norm_(self.block_parameters(block), self.settings.grad_clip)
         opt.step()
         return loss.item()
 
@@ -264,7 +279,10 @@ class DDPG:
     def update_targets(self) -> None:
         """Polyak averaging: target <- polyak * target + (1 - polyak) * online."""
         with torch.no_grad():
-            for net, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
+            pairs = [(self.actor, self.actor_target), (self.critic, self.critic_target)]
+            if self.settings.twin_q:
+                pairs.append((self.critic2, self.critic2_target))
+            for net, target in pairs:
                 t_params, params = list(target.parameters()), list(net.parameters())
                 torch._foreach_lerp_(t_params, params, 1.0 - self.settings.polyak)
 
@@ -272,6 +290,7 @@ class DDPG:
     def state_dict(self) -> dict:
         names = ("actor", "critic", "actor_target", "critic_target", "actor_opt")
         names += ("psi_opt", "phi_opt") if self.successor else ("critic_opt",)
+        names += ("critic2", "critic2_target") if self.settings.twin_q else ()
         state = {k: getattr(self, k).state_dict() for k in names}
         state.update(obs_norm=self.obs_norm.state_dict(), goal_norm=self.goal_norm.state_dict())
         return state

@@ -44,6 +44,7 @@ class TrainConfig:
     noise_eps: float = _f(0.2, "std of Gaussian exploration noise, as a fraction of the action range (Table II)", low=0.0)
     random_eps: float = _f(0.3, "probability of a uniformly random exploration action (Table II)", low=0.0, high=1.0)
     layer_norm: int = _f(0, "1: a LayerNorm before each hidden ReLU of the critic (psi and phi for the successor critic)", choices=(0, 1))
+    twin_q: int = _f(0, "1: TD3's clipped double Q: two critics, the TD target takes the smaller target Q; the actor follows the first", choices=(0, 1))
     target_noise: float = _f(0.0, "std of TD3's target policy smoothing noise on pi'(s') in the TD target, as a fraction of the action range (0: none, as DDPG)", low=0.0)
     successor_dim: int = _f(64, "d, the output size of psi and phi in the successor critic (Eq. (2))", low=1)
     phi_state: str = _f("current", "which state phi sees in the successor critic: current, or next (the paper's notation); see agent.py", choices=("current", "next"))

@@ -21,7 +21,7 @@ import itertools
 import os
 import statistics
 from collections import defaultdict
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from .config import TrainConfig
@@ -109,6 +109,35 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
                 Run(job.out).check_can_start(config, resume=True)  # the same settings, or an error
             jobs.append(job)
     return jobs
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A declared experiment, as the benchmark scripts keep them: the same as one
+    ``python -m esm_lite sweep`` command, which ``command()`` writes out."""
+
+    out: str  # the sweep folder
+    settings: dict  # fixed settings (task, critic, goals, steps, ...)
+    grid: dict = field(default_factory=dict)  # setting -> values
+    seeds: tuple = (0, 1, 2)
+
+    def jobs(self) -> list[Job]:
+        return plan(dict(self.settings), self.grid, list(self.seeds), self.out)
+
+    def command(self) -> str:
+        """The command line that runs this sweep."""
+        parts = ["python -m esm_lite sweep"]
+        parts += [f"--{k.replace('_', '-')} {v}" for k, v in self.settings.items()]
+        parts += [f"--grid {k}={','.join(map(str, v))}" for k, v in self.grid.items()]
+        parts += ["--seeds " + " ".join(map(str, self.seeds)), f"--out {os.path.relpath(self.out)}"]
+        return " ".join(parts)
+
+    def run(self, backend: str = "local", workers: int | None = None, progress_bar: bool = True) -> str:
+        """Run what is not finished, then return the report table; a failed run is an error."""
+        failed = run_sweep(self.jobs(), backend, workers, progress_bar=progress_bar)
+        if failed:
+            raise RuntimeError("; ".join(f"{job.out}: {error}" for job, error in failed))
+        return report(self.out)
 
 
 def run_job(config: TrainConfig, out: str, command: str) -> dict:

@@ -4,10 +4,11 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
+from esm_lite.methods import style
 from esm_lite.tabular import METHODS, GridWorld, curve_summary
 
-METHOD_COLORS = {"her": "tab:gray", "achieved": "tab:blue", "omega": "tab:orange", "esm": "tab:green"}
-"""One colour per behaviour-goal selector, shared by every curve figure."""
+METHOD_COLORS = {m: style(m)["color"] for m in METHODS}
+"""One colour per behaviour-goal selector: the registry's (esm_lite.methods), as in every figure."""
 
 
 def _draw_grid(ax, env: GridWorld, values, title: str, cmap: str = "viridis"):
