@@ -6,8 +6,11 @@
 Runs, all HER with desired behaviour goals, task defaults otherwise, ``--steps`` env steps
 (default 5,000), seeds 0 .. ``--seeds``-1, under ``data/benchmarks/critics/TASK/VARIANT/seedK/``:
 
-- fetch-reach: ``uvfa``, ``successor-current`` and ``successor-next``;
-- fetch-push:  ``successor-current`` and ``successor-next``.
+- fetch-reach: ``uvfa-her``, ``successor-her_phi_state=current`` and ``successor-her_phi_state=next``;
+- fetch-push:  ``successor-her_action_l2=1.0_phi_state=current`` and ``..._phi_state=next``.
+
+They are sweep declarations (``esm_lite.sweep.Sweep``); ``run`` prints the
+``python -m esm_lite sweep`` command of each and its ``report`` table.
 
 The report gives, per run, the env steps at which test success first reaches 0.8 and 0.9,
 the final and best success, the last critic loss and the run's wall-clock (training and evaluation);
@@ -23,48 +26,41 @@ from pathlib import Path
 
 import numpy as np
 
-from esm_lite.config import TrainConfig
 from esm_lite.figures import load_curves, plot_median_band, plt, save
-from esm_lite.train import read_progress
+from esm_lite.runs import read_progress
+from esm_lite.sweep import Sweep, first_reach
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fig3 import ROOT, ensure_run  # noqa: E402
-
-VARIANTS = {
-    "fetch-reach": ("uvfa", "successor-current", "successor-next"),
-    "fetch-push": ("successor-current", "successor-next"),
-}
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ("fetch-reach", "fetch-push")
 LEVELS = (0.8, 0.9)
 
 
-def variant_settings(variant: str) -> dict:
-    """TrainConfig overrides of a variant name: ``uvfa`` or ``successor-PHI_STATE``."""
-    if variant == "uvfa":
-        return {"critic": "uvfa"}
-    critic, phi_state = variant.split("-")
-    return {"critic": critic, "phi_state": phi_state}
+def sweeps(folder: Path, steps: int, seeds: int) -> list[Sweep]:
+    """The benchmark as sweep declarations: UVFA on fetch-reach, and on both tasks the
+    successor critic with each reading of phi (``--grid phi_state=current,next``)."""
+    seeds = tuple(range(seeds))
+    out = [Sweep(str(folder / "fetch-reach"), dict(task="fetch-reach", critic="uvfa", goals="her", steps=steps),
+                 seeds=seeds)]
+    # fetch-push ran with action_l2 1.0, the task default when it was measured
+    fixed = {"fetch-reach": {}, "fetch-push": {"action_l2": 1.0}}
+    out += [Sweep(str(folder / task), dict(task=task, critic="successor", goals="her", steps=steps, **fixed[task]),
+                  grid={"phi_state": ["current", "next"]}, seeds=seeds) for task in TASKS]
+    return out
 
 
 def run_all(folder: Path, steps: int, seeds: int) -> None:
-    """Train (or resume) every run of the benchmark, one after the other."""
-    for task, variants in VARIANTS.items():
-        for variant in variants:
-            for seed in range(seeds):
-                config = TrainConfig.for_task(task, goals="her", steps=steps, seed=seed, **variant_settings(variant))
-                print(ensure_run(config, folder / task / variant / f"seed{seed}"), flush=True)
-
-
-def first_reach(rows: list[dict], level: float):
-    """Env steps of the first epoch with test success >= level, or None."""
-    return next((int(r["env_steps"]) for r in rows if r["test_success"] >= level), None)
+    """Train (or resume) every run of the benchmark."""
+    for s in sweeps(folder, steps, seeds):
+        print(s.command(), flush=True)
+        print(s.run(progress_bar=sys.stderr.isatty()), flush=True)
 
 
 def report(folder: Path, steps: int) -> None:
     """Print the per-run table, the median curves and the pass/fail line; draw the curves."""
     print(f"# critic benchmark from {folder} (budget {steps:,} env steps)")
     print("task variant seed steps_to_0.8 steps_to_0.9 final best last_critic_loss wall_s")
-    for task, variants in VARIANTS.items():
-        for variant in variants:
+    for task in TASKS:
+        for variant in sorted(p.name for p in (folder / task).iterdir() if p.is_dir()):
             reached = []
             for run in sorted((folder / task / variant).glob("seed*")):
                 rows = read_progress(run / "progress.csv")
@@ -80,7 +76,7 @@ def report(folder: Path, steps: int) -> None:
             if reached:
                 print(f"  -> {task} {variant}: {sum(reached)}/{len(reached)} seeds reach 0.9 within {steps:,} steps")
     print("\n# median test success [25th, 75th percentile] per epoch")
-    curves = {task: load_curves(folder / task) for task in VARIANTS if (folder / task).is_dir()}
+    curves = {task: load_curves(folder / task) for task in TASKS if (folder / task).is_dir()}
     for task in curves:
         for variant, (x, values, n) in curves[task].items():
             lo, med, hi = np.percentile(values, [25, 50, 75], axis=0)

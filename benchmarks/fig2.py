@@ -5,12 +5,14 @@
     python benchmarks/fig2.py run --steps 20000 --successor-baselines   # also HER/ACHIEVED/OMEGA on psi^T phi
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
 
-Runs go to data/fig2/TASK/METHOD/seedK/ with the task's training defaults (esm_lite.tasks)
-and differ only in --goals and --critic: the baselines on the UVFA critic, ESM on the
-successor critic, and with --successor-baselines the baselines on the successor critic
-too (METHOD-successor). Seeds are run seed-major (every method for seed 0, then seed 1, ...)
-so an interrupted session leaves complete comparisons; re-running resumes where it stopped.
-A larger --steps extends finished runs (resume may change only the budget).
+Runs go to data/fig2/TASK/CRITIC-GOALS/seedK/ with the task's training defaults
+(esm_lite.tasks) and differ only in --goals and --critic: the baselines on the UVFA critic
+(uvfa-her, uvfa-achieved, uvfa-omega), ESM on the successor critic (successor-esm), and
+with --successor-baselines the baselines on the successor critic too (successor-her, ...).
+They are sweep declarations (the ``python -m esm_lite sweep`` commands are printed), run
+seed-major (every method for seed 0, then seed 1, ...) on a pool of --workers processes,
+so an interrupted session leaves complete comparisons; re-running continues where it
+stopped, and a larger --steps extends finished runs.
 """
 from __future__ import annotations
 
@@ -26,45 +28,39 @@ import torch
 
 from esm_lite.buffer import EpisodeBuffer
 from esm_lite.config import TrainConfig
-from esm_lite.figures import METHODS, curves_on_step_grid, fig2_budget, steps_to
+from esm_lite.figures import curves_on_step_grid, fig2_budget, steps_to
+from esm_lite.methods import style
+from esm_lite.sweep import Sweep, run_sweep
 from esm_lite.tasks import get_task
-from esm_lite.train import Run, make_agent, read_progress, train
+from esm_lite.train import make_agent, read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "fig2"
 BASELINES = ("her", "achieved", "omega")
 
 
-def plan(successor_baselines: bool) -> list[tuple[str, str, str]]:
-    """(folder name, goals, critic) of every method, in the order they are run."""
-    methods = [(g, g, "uvfa") for g in BASELINES] + [("esm", "esm", "successor")]
+def sweeps(task: str, steps: int, seeds, successor_baselines: bool, data: Path | None = None) -> list[Sweep]:
+    """The runs as sweep declarations: the baselines on UVFA (``--grid goals=her,achieved,omega``),
+    ESM on the successor critic, and with ``successor_baselines`` the baselines on it too."""
+    out, seeds = str((data or DATA) / task), tuple(seeds)
+    plan = [Sweep(out, dict(task=task, critic="uvfa", steps=steps), {"goals": list(BASELINES)}, seeds),
+            Sweep(out, dict(task=task, critic="successor", goals="esm", steps=steps), {}, seeds)]
     if successor_baselines:
-        methods += [(f"{g}-successor", g, "successor") for g in BASELINES]
-    return methods
+        plan.append(Sweep(out, dict(task=task, critic="successor", steps=steps), {"goals": list(BASELINES)}, seeds))
+    return plan
 
 
-def run_dir(task: str, method: str, seed: int) -> Path:
-    return DATA / task / method / f"seed{seed}"
-
-
-def steps_done(run: Run) -> int:
-    rows = read_progress(run.progress_path) if run.progress_path.exists() else []
-    return int(rows[-1]["env_steps"]) if rows else 0
-
-
-def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=None) -> None:
-    """Train every missing run and resume every incomplete one (seed-major); ``methods``
-    restricts the plan to those folder names."""
-    for seed in seeds:
-        for method, goals, critic in plan(successor_baselines):
-            if methods and method not in methods:
-                continue
-            config = TrainConfig.for_task(task, goals=goals, critic=critic, steps=steps, seed=seed)
-            run = Run(run_dir(task, method, seed))
-            if run.exists() and steps_done(run) >= steps:
-                continue
-            print(f"{time.strftime('%H:%M:%S')} {task} {method} seed {seed}: "
-                  f"{'resuming at ' + str(steps_done(run)) if run.exists() else 'starting'}", flush=True)
-            train(config, run.dir, resume=run.exists(), progress_bar=sys.stderr.isatty())
+def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=None, workers=None) -> None:
+    """Train every missing run and continue every incomplete one, seed-major (every method
+    for seed 0, then seed 1, ...); ``methods`` restricts the plan to those folder names."""
+    declared = sweeps(task, steps, seeds, successor_baselines)
+    for s in declared:
+        print(s.command(), flush=True)
+    jobs = sorted((j for s in declared for j in s.jobs()), key=lambda j: j.config.seed)
+    if methods:
+        jobs = [j for j in jobs if j.out.parent.name in methods]
+    failed = run_sweep(jobs, workers=workers, progress_bar=sys.stderr.isatty())
+    if failed:
+        raise RuntimeError("; ".join(f"{job.out}: {error}" for job, error in failed))
 
 
 def update_ms(task: str, critic: str, repeats: int = 30) -> float:
@@ -98,7 +94,8 @@ def estimate(task: str, steps: int, seeds, successor_baselines: bool) -> None:
     print(f"{task}: {config.updates_per_cycle} updates per cycle of {config.episodes_per_cycle} rollouts "
           f"(<= {T} steps each); update {ms['uvfa']:.1f} ms (UVFA), {ms['successor']:.1f} ms (successor) now")
     total = 0.0
-    for method, goals, critic in plan(successor_baselines):
+    for method, goals, critic in [(j.out.parent.name, j.config.goals, j.config.critic)
+                                  for s in sweeps(task, steps, [0], successor_baselines) for j in s.jobs()]:
         length = T if goals == "her" else T / 6  # assumed mean rollout length
         cycles = steps / (config.episodes_per_cycle * length)
         seconds = cycles * config.updates_per_cycle * ms[critic] / 1e3
@@ -161,7 +158,7 @@ def report(task: str) -> None:
         final_b = np.median(behavior[method][1][:, -1])
         all_b = np.median(rollout_success(task, method))
         wall = np.median(wall_clock(task, method))
-        print(f"{METHODS.get(method, method):22s} {n:5d} {steps[-1]:8,.0f} " + " ".join(at)
+        print(f"{style(method)['label']:22s} {n:5d} {steps[-1]:8,.0f} " + " ".join(at)
               + "  " + "  ".join(f"{r:7,.0f}" if r else "  never" for r in reach)
               + f"  {final_b:11.2f} {all_b:10.2f}  {wall / 60:6.1f} min  ever>=0.5 {seeds_ever(task, method)}; last test per seed: "
               + " ".join(f"{x:.1f}" for x in last_test(task, method)))
@@ -178,6 +175,7 @@ def main(argv=None) -> int:
                         help="also the baselines with the successor critic")
     parser.add_argument("--methods", nargs="+", default=None,
                         help="only these methods (folder names, e.g. her esm omega-successor)")
+    parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
     parser.add_argument("--data", type=Path, default=DATA,
                         help="folder of TASK/METHOD/seedK runs to report on (default: data/fig2)")
     args = parser.parse_args(argv)
@@ -185,7 +183,7 @@ def main(argv=None) -> int:
     if args.command == "estimate":
         estimate(args.task, args.steps, args.seeds, args.successor_baselines)
     elif args.command == "run":
-        run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods)
+        run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers)
         report(args.task)
     else:
         report(args.task)

@@ -14,11 +14,10 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .methods import style
 from .runs import read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-LABELS = {"uvfa": "UVFA critic", "successor": "successor Q-net (ours)", "her": "HER",
-          "achieved": "ACHIEVED", "omega": "OMEGA", "esm": "ESM"}
 
 
 def load_curves(folder: str | Path, column: str = "test_success") -> dict:
@@ -51,18 +50,20 @@ def steps_to(steps: np.ndarray, values: np.ndarray, level: float) -> float | Non
     return float(steps[hit[0]]) if hit.size else None
 
 
-def plot_median_band(ax, curves: dict, ylabel: str) -> None:
-    """Median line and 25th-75th percentile band of every variant on one axis."""
-    styles = ["-", "--", "-.", ":"]  # so that medians lying on top of each other stay visible
+def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None) -> None:
+    """Median line and 25th-75th percentile band of every variant on one axis, each in the
+    colour and line style of its method (esm_lite.methods); ``notes`` adds text to a label."""
     for i, (name, (steps, values, n_seeds)) in enumerate(curves.items()):
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
-        line, = ax.plot(steps, median, styles[i % len(styles)], lw=2 if i % 2 else 1.5,
-                        label=f"{LABELS.get(name, name)} ({n_seeds} seeds)")
-        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+        look = style(name, i)
+        label = f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seeds)"
+        ax.plot(steps, median, look["linestyle"], color=look["color"], lw=2, label=label)
+        ax.fill_between(steps, lo, hi, color=look["color"], alpha=0.2)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
-    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlim(left=0)
+    ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)  # below: covers no curve
 
@@ -111,9 +112,6 @@ def draw_maze(ax, task: str) -> None:
     ax.set_yticks([])
 
 
-METHODS = {"her": "HER (UVFA)", "achieved": "ACHIEVED (UVFA)", "omega": "OMEGA (UVFA)",
-           "esm": "ESM (successor)", "her-successor": "HER (successor)",
-           "achieved-successor": "ACHIEVED (successor)", "omega-successor": "OMEGA (successor)"}
 FIG2_TASK = "point-medium"
 
 
@@ -161,17 +159,15 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str):
     folder = Path(data) / "fig2" / task
     curves = curves_on_step_grid(folder, column)
     planned = fig2_budget(folder)
-    panels = [("baselines on UVFA, ESM on the successor critic", [m for m in curves if not m.endswith("-successor")]),
-              ("every selector on the successor critic", [m for m in curves if m == "esm" or m.endswith("-successor")])]
+    panels = [("baselines on UVFA, ESM on the successor critic",
+               [m for m in curves if m.startswith("uvfa-") or m.startswith("successor-esm")]),
+              ("every selector on the successor critic", [m for m in curves if m.startswith("successor-")])]
     panels = [(name, methods) for name, methods in panels if methods and (name == panels[0][0] or len(methods) > 1)]
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False, sharey=True)
     for ax, (name, methods) in zip(axes[0], panels):
-        named = {}
-        for method in methods:
-            steps, values, n = curves[method]
-            short = f", to {steps[-1] / 1e3:.1f}k: a seed stopped there" if steps[-1] < 0.98 * planned else ""
-            named[METHODS.get(method, method) + short] = (steps, values, n)
-        plot_median_band(ax, named, ylabel)
+        notes = {m: f", to {curves[m][0][-1] / 1e3:.1f}k: a seed stopped there" for m in methods
+                 if curves[m][0][-1] < 0.98 * planned}
+        plot_median_band(ax, {m: curves[m] for m in methods}, ylabel, notes)
         ax.set_xlabel("environment steps (from the first evaluation every seed has)")
         seeds = sorted({curves[m][2] for m in methods})
         ax.set_title(f"{name}\n{task}: median, 25-75th pct; {' or '.join(map(str, seeds))} seeds per method; "

@@ -104,8 +104,8 @@ class Run:
             differ = [f"{k}: {stored.get(k, defaults[k])!r} -> {v!r}" for k, v in config.to_dict().items()
                       if k != "steps" and stored.get(k, defaults[k]) != v]
             if differ:
-                raise ValueError(f"--resume with other settings than the run in {self.dir} "
-                                 f"({'; '.join(differ)}); only --steps may change on resume")
+                raise ValueError(f"the run in {self.dir} was made with other settings ({'; '.join(differ)}); "
+                                 "only --steps may change on resume (a run continued): choose another --out")
 
     def write_config(self, config: TrainConfig, wall_s: float, status: str, command: str | None = None) -> None:
         """config.json: settings and provenance; every invocation appends a session (its

@@ -98,16 +98,16 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
         if settings.get(key) is not None:
             raise ValueError(f"{key} is both a fixed setting (--{key.replace('_', '-')}) and a --grid key; give it once")
     jobs = []
-    for combo in itertools.product(*grid.values()) if grid else [()]:
+    for seed, combo in itertools.product(seeds, list(itertools.product(*grid.values())) if grid else [()]):
+        # seed-major: an interrupted sweep leaves every setting with the same seeds done
         point = {**{k: v for k, v in settings.items() if v is not None}, **dict(zip(grid, combo))}
         task = point.pop("task", TrainConfig.task)
-        for seed in seeds:
-            config = TrainConfig.for_task(task, **{**point, "seed": seed})
-            named = set(grid) | {k for k, v in settings.items() if v is not None and k != "task"}
-            job = Job(config, Path(out) / setting_name(config, named) / f"seed{seed}")
-            if job.action != "start":
-                Run(job.out).check_can_start(config, resume=True)  # the same settings, or an error
-            jobs.append(job)
+        config = TrainConfig.for_task(task, **{**point, "seed": seed})
+        named = set(grid) | {k for k, v in settings.items() if v is not None and k != "task"}
+        job = Job(config, Path(out) / setting_name(config, named) / f"seed{seed}")
+        if job.action != "start":
+            Run(job.out).check_can_start(config, resume=True)  # the same settings, or an error
+        jobs.append(job)
     return jobs
 
 

@@ -208,7 +208,7 @@ def test_training_records_the_behaviour_goals(tmp_path, name, critic):
     assert any((r["bg_0"], r["bg_1"]) != (r["dg_0"], r["dg_1"]) for r in later)
 
 
-def fake_fig2_data(root, methods=("her", "esm"), seeds=3):
+def fake_fig2_data(root, methods=("uvfa-her", "successor-esm"), seeds=3):
     """progress.csv files whose epochs end at different env-step counts per seed."""
     from esm_lite.train import COLUMNS
     for m, method in enumerate(methods):
@@ -228,13 +228,13 @@ def test_curves_are_read_on_one_step_grid(tmp_path):
     from esm_lite.figures import curves_on_step_grid, steps_to
     fake_fig2_data(tmp_path)
     curves = curves_on_step_grid(tmp_path / "fig2" / "point-medium", points=11)
-    steps_her, values_her, n = curves["her"]
+    steps_her, values_her, n = curves["uvfa-her"]
     assert n == 3 and values_her.shape == (3, 11)
-    np.testing.assert_array_equal(steps_her, curves["esm"][0])
+    np.testing.assert_array_equal(steps_her, curves["successor-esm"][0])
     assert steps_her[0] == 1200 and steps_her[-1] == 6000  # latest first evaluation, earliest last one
     # seed 2 evaluates at 1200, 2400, ...: its success (from epoch 4, 4800 steps) is not seen before 4800
     assert values_her[2, steps_her < 4800].max() == 0.0 and values_her[2, -1] == 1.0
-    assert steps_to(*curves["esm"][:2], 0.5) < steps_to(*curves["her"][:2], 0.5)
+    assert steps_to(*curves["successor-esm"][:2], 0.5) < steps_to(*curves["uvfa-her"][:2], 0.5)
 
 
 @pytest.mark.parametrize("name", ["fig2", "fig4"])

@@ -166,7 +166,7 @@ def write_runs(root, task, critic, seeds, steps):
 
 def test_fig3_draws_seeds_and_budget_from_data(tmp_path):
     for task in ("fetch-push", "fetch-pick-place"):
-        for critic in ("uvfa", "successor"):
+        for critic in ("uvfa-her", "successor-her"):
             write_runs(tmp_path, task, critic, 3, [1000, 2000, 3000])
     start = time.perf_counter()
     fig = fig3(data=tmp_path)
