@@ -36,6 +36,15 @@ MEDIUM_MAZE = [
     [1, 0, 0, 0, 1, 0, G, 1],
     [1, 1, 1, 1, 1, 1, 1, 1],
 ]
+S_MAZE = [  # an S-shaped corridor of this repository's own: never used to tune the defaults
+    [1, 1, 1, 1, 1],
+    [1, R, 0, 0, 1],
+    [1, 1, 1, 0, 1],
+    [1, 0, 0, 0, 1],
+    [1, 0, 1, 1, 1],
+    [1, 0, 0, G, 1],
+    [1, 1, 1, 1, 1],
+]
 LARGE_MAZE = [
     [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
     [1, R, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
@@ -123,6 +132,11 @@ TASKS: dict[str, Task] = {
         "point-medium": _maze(
             "PointMaze_Medium-v3", MEDIUM_MAZE,
             "point mass, 8x8 maze: fixed start and goal in opposite corners",
+            **_MAZE_DEFAULTS,
+        ),
+        "point-smaze": _maze(
+            "PointMaze_Medium-v3", S_MAZE,
+            "point mass, S-shaped corridor (5x7): fixed start and goal at its two ends (600-step episodes)",
             **_MAZE_DEFAULTS,
         ),
         "point-large": _maze(
