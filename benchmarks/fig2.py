@@ -4,6 +4,7 @@
     python benchmarks/fig2.py run --steps 20000         # train every missing run, resume incomplete ones
     python benchmarks/fig2.py run --steps 20000 --successor-baselines   # also HER/ACHIEVED/OMEGA on psi^T phi
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
+    python benchmarks/fig2.py collapse                  # where ESM's behaviour goals lie, per seed
 
 Runs go to data/fig2/TASK/CRITIC-GOALS/seedK/ with the task's training defaults
 (esm_lite.tasks) and differ only in --goals and --critic: the baselines on the UVFA critic
@@ -32,7 +33,8 @@ from esm_lite.figures import curves_on_step_grid, fig2_budget, steps_to
 from esm_lite.methods import style
 from esm_lite.sweep import Sweep, run_sweep
 from esm_lite.tasks import get_task
-from esm_lite.train import make_agent, read_progress
+from esm_lite.runs import read_progress, read_rollouts
+from esm_lite.train import make_agent
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "fig2"
 BASELINES = ("her", "achieved", "omega")
@@ -164,10 +166,38 @@ def report(task: str) -> None:
               + " ".join(f"{x:.1f}" for x in last_test(task, method)))
 
 
+def collapse(task: str, methods=("successor-esm",)) -> None:
+    """Per seed, in thirds of its training rollouts after the warm-up: the behaviour goals'
+    mean distance from the start cell, the share within delta_g of it, the mean rollout
+    length and the share of rollouts that reached their goal (from rollouts.csv)."""
+    t = get_task(task)
+    start, delta = t.cell_xy("r"), t.distance_threshold
+    print(f"{task}: behaviour goals relative to the start cell {start.tolist()} (delta_g {delta}); "
+          "each cell: first / second / last third of the rollouts after the warm-up")
+    print(f"{'method':16s} {'seed':6s} {'distance from start':>22s} {'share within delta_g':>22s} "
+          f"{'rollout length':>18s} {'reached':>18s}")
+    for method in methods:
+        for path in sorted((DATA / task / method).glob("seed*/rollouts.csv")):
+            warmup = json.loads((path.parent / "config.json").read_text())["settings"]["selector_warmup"]
+            rows = [r for r in read_rollouts(path) if r["episode"] >= warmup]
+            if len(rows) < 3:
+                continue
+            bg = np.array([[r[k] for k in r if k.startswith("bg_")] for r in rows])
+            distance = np.linalg.norm(bg - start, axis=1)
+            length = np.array([r["length"] for r in rows])
+            reached = np.array([r["reached"] for r in rows])
+            thirds = np.array_split(np.arange(len(rows)), 3)
+
+            def cell(x, fmt):
+                return " / ".join(fmt.format(x[i].mean()) for i in thirds)
+            print(f"{method:16s} {path.parent.name:6s} {cell(distance, '{:.2f}'):>22s} "
+                  f"{cell(distance <= delta, '{:.0%}'):>22s} {cell(length, "{:.0f}"):>18s} {cell(reached, "{:.2f}"):>20s}")
+
+
 def main(argv=None) -> int:
     global DATA
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("estimate", "run", "report"))
+    parser.add_argument("command", choices=("estimate", "run", "report", "collapse"))
     parser.add_argument("--task", default="point-medium")
     parser.add_argument("--steps", type=int, default=20_000, help="budget of environment steps per run")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -185,6 +215,8 @@ def main(argv=None) -> int:
     elif args.command == "run":
         run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers)
         report(args.task)
+    elif args.command == "collapse":
+        collapse(args.task, args.methods or ("successor-esm",))
     else:
         report(args.task)
     return 0

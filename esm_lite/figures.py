@@ -97,7 +97,7 @@ def draw_maze(ax, task: str) -> None:
     maze_map = t.env_kwargs.get("maze_map")
     if maze_map is None:
         raise ValueError(f"task {task!r} has no maze map; choose a maze task (point-umaze, point-medium, ...)")
-    scale = 4.0 if t.env_id.startswith("AntMaze") else 1.0  # maze_size_scaling of the two env families
+    scale = t.maze_scale
     rows, cols = len(maze_map), len(maze_map[0])
     walls = np.array([[cell == 1 for cell in row] for row in maze_map], float)
     half_w, half_h = cols * scale / 2, rows * scale / 2

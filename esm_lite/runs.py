@@ -167,6 +167,13 @@ def _atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def read_rollouts(path: str | os.PathLike) -> list[dict]:
+    """The rows of a rollouts.csv: episode, epoch, length, reached (ints), bg_*, dg_* (floats)."""
+    ints = ("episode", "epoch", "length", "reached")
+    with open(path, newline="") as fh:
+        return [{k: int(v) if k in ints else float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
 def read_progress(path: str | os.PathLike) -> list[dict]:
     """The rows of a progress.csv as dicts of floats."""
     with open(path, newline="") as fh:

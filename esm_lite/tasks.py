@@ -79,6 +79,25 @@ class Task:
         gym.register_envs(gymnasium_robotics)
         return gym.make(self.env_id, **self.env_kwargs)
 
+    @property
+    def maze_scale(self) -> float:
+        """Metres per maze cell (gymnasium-robotics' maze_size_scaling: 4 for the ant, 1 for the point)."""
+        return 4.0 if self.env_id.startswith("AntMaze") else 1.0
+
+    def cell_xy(self, cell: str) -> np.ndarray:
+        """The x-y centre of the maze's start (``"r"``) or goal (``"g"``) cell, in the
+        environment's coordinates (the map centred on the origin; resets add up to a quarter
+        cell of noise)."""
+        maze_map = self.env_kwargs.get("maze_map")
+        if maze_map is None:
+            raise ValueError(f"task {self.name!r} has no maze map; choose a maze task")
+        rows, cols, scale = len(maze_map), len(maze_map[0]), self.maze_scale
+        for i, row in enumerate(maze_map):
+            for j, value in enumerate(row):
+                if value == cell:
+                    return np.array([(j + 0.5) * scale - cols * scale / 2, rows * scale / 2 - (i + 0.5) * scale])
+        raise ValueError(f"the map of {self.name!r} has no cell {cell!r}; use 'r' (start) or 'g' (goal)")
+
     def compute_reward(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """Sparse reward of Sec. III-A, batch in, batch out: (B, goal_dim) x2 -> (B,) of 0/1."""
         achieved, desired = np.asarray(achieved), np.asarray(desired)
