@@ -191,7 +191,7 @@ def collapse(task: str, methods=("successor-esm",)) -> None:
             def cell(x, fmt):
                 return " / ".join(fmt.format(x[i].mean()) for i in thirds)
             print(f"{method:16s} {path.parent.name:6s} {cell(distance, '{:.2f}'):>22s} "
-                  f"{cell(distance <= delta, '{:.0%}'):>22s} {cell(length, "{:.0f}"):>18s} {cell(reached, "{:.2f}"):>20s}")
+                  f"{cell(distance <= delta, '{:.0%}'):>22s} {cell(length, '{:.0f}'):>18s} {cell(reached, '{:.2f}'):>20s}")
 
 
 def main(argv=None) -> int:
