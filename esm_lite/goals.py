@@ -1,8 +1,9 @@
 """Behaviour-goal selectors: which goal each rollout pursues (Alg. 1 line 3, Alg. 3).
 
-Every selector has one method, ``behavior_goals(desired_goals, buffer, agent, rng)``,
-called once per cycle with the desired goals of that cycle's rollouts (E, goal_dim); it
-returns the E behaviour goals they pursue. Anything random draws from ``rng``, and
+Every selector has one method, ``behavior_goals(desired_goals, buffer, agent, rng,
+start_obs=None)``, called once per cycle with the desired goals of that cycle's rollouts
+(E, goal_dim) and their first observations (E, obs_dim); it returns the E behaviour goals
+they pursue. Anything random draws from ``rng``, and
 whatever a selector carries from one cycle to the next is in ``state_dict()``, so a
 resumed run equals an uninterrupted one.
 
@@ -32,7 +33,7 @@ class HERSelector:
     def __init__(self, config=None):
         pass
 
-    def behavior_goals(self, desired_goals: np.ndarray, buffer, agent, rng) -> np.ndarray:
+    def behavior_goals(self, desired_goals: np.ndarray, buffer, agent, rng, start_obs=None) -> np.ndarray:
         return np.array(desired_goals, dtype=np.float32, copy=True)
 
     def state_dict(self) -> dict:
@@ -49,11 +50,11 @@ class _WarmupSelector(HERSelector):
     def __init__(self, config=None):
         self.config = _settings(config)
 
-    def behavior_goals(self, desired_goals, buffer, agent, rng) -> np.ndarray:
+    def behavior_goals(self, desired_goals, buffer, agent, rng, start_obs=None) -> np.ndarray:
         desired_goals = np.asarray(desired_goals, dtype=np.float32)
         if len(buffer) < max(self.config.selector_warmup, 1):
             return desired_goals.copy()
-        return self.select(desired_goals, buffer, agent, rng).astype(np.float32)
+        return self.select(desired_goals, buffer, agent, rng, start_obs).astype(np.float32)
 
 
 class AchievedSelector(_WarmupSelector):
@@ -61,7 +62,7 @@ class AchievedSelector(_WarmupSelector):
 
     name = "achieved"
 
-    def select(self, desired_goals, buffer, agent, rng) -> np.ndarray:
+    def select(self, desired_goals, buffer, agent, rng, start_obs=None) -> np.ndarray:
         return buffer.sample_achieved_goals(len(desired_goals), rng)
 
 
@@ -112,7 +113,7 @@ class ESMSelector(_WarmupSelector):
 
     name = "esm"
 
-    def select(self, desired_goals, buffer, agent, rng) -> np.ndarray:
+    def select(self, desired_goals, buffer, agent, rng, start_obs=None) -> np.ndarray:
         c = self.config
         G = successor_matching(buffer, agent, rng, c.n, c.k, c.n_g, c.k_g)["goals"]
         E = len(desired_goals)
@@ -190,8 +191,9 @@ class OMEGASelector(_WarmupSelector):
     achievable goal among n_g achieved goals sampled from the buffer.
 
     Every cycle the achieved-goal KDE is refitted on the buffer. Achievability is
-    Q(s_0, g, pi(s_0, g)) >= cutoff from the start state s_0 of the latest stored episode
-    (the start is fixed up to the reset noise on these tasks). The cutoff adapts to the
+    Q(s_0, g, pi(s_0, g)) >= cutoff from the first observation s_0 of the rollout that will
+    pursue g (as mrl does; it matters where the start is random, as on Fetch), or, when no
+    ``start_obs`` is given, from the start of the latest stored episode. The cutoff adapts to the
     behaviour-goal success of the last ``CUTOFF_WINDOW`` rollouts as in mrl, the constants
     translated to 0/1 returns by ``to_unit_return``.
     """
@@ -232,7 +234,7 @@ class OMEGASelector(_WarmupSelector):
             self.cutoff = max(min(self.highest_cutoff, self.cutoff + self.step), floor)
             self.adjusted_at = buffer.n_added
 
-    def inspect(self, desired_goals, buffer, agent, rng) -> dict:
+    def inspect(self, desired_goals, buffer, agent, rng, start_obs=None) -> dict:
         """One OMEGA selection with every intermediate: the KDE, the candidates per rollout
         (E, n_g, goal_dim), their log densities and Q-values, alpha, the picks and goals."""
         E, n_g = len(desired_goals), self.config.n_g
@@ -240,9 +242,16 @@ class OMEGASelector(_WarmupSelector):
         dg = buffer.desired_goal[rng.integers(len(buffer), size=DG_SAMPLES)]
         alpha = mixture_alpha(GoalDensity(dg, frame=density).log_density(dg), density.log_density(dg))
         candidates = buffer.sample_achieved_goals(E * n_g, rng)
-        start = buffer.obs[(buffer.n_added - 1) % buffer.capacity, 0]
-        q = agent.q_value(np.repeat(start[None], E * n_g, axis=0), candidates)
-        q_desired = agent.q_value(np.repeat(start[None], E, axis=0), desired_goals)
+        if agent.successor and agent.settings.phi_state == "next":
+            raise ValueError("OMEGA's cutoff reads Q(s_0, g, pi(s_0, g)) before the rollout's first step, which "
+                             "the next-state reading of phi cannot compute: use --phi-state current with --goals omega")
+        if start_obs is None:
+            start_obs = buffer.obs[(buffer.n_added - 1) % buffer.capacity, 0][None].repeat(E, axis=0)
+        start_obs = np.asarray(start_obs, dtype=np.float32)
+        if start_obs.shape != (E, buffer.obs.shape[-1]):
+            raise ValueError(f"start_obs must be (E, obs_dim) = ({E}, {buffer.obs.shape[-1]}), got {start_obs.shape}")
+        q = agent.q_value(np.repeat(start_obs, n_g, axis=0), candidates)
+        q_desired = agent.q_value(start_obs, desired_goals)
         self.adapt_cutoff(buffer, q)
         log_density = density.log_density(candidates).reshape(E, n_g)
         candidates, q = candidates.reshape(E, n_g, -1), q.reshape(E, n_g)
@@ -252,8 +261,8 @@ class OMEGASelector(_WarmupSelector):
         return dict(density=density, candidates=candidates, log_density=log_density, q=q, alpha=alpha,
                     cutoff=self.cutoff, picks=picks, pursue_desired=pursue_desired, goals=goals)
 
-    def select(self, desired_goals, buffer, agent, rng) -> np.ndarray:
-        return self.inspect(desired_goals, buffer, agent, rng)["goals"]
+    def select(self, desired_goals, buffer, agent, rng, start_obs=None) -> np.ndarray:
+        return self.inspect(desired_goals, buffer, agent, rng, start_obs)["goals"]
 
     def state_dict(self) -> dict:
         return {"cutoff": self.cutoff, "lowest_seen": self.lowest_seen, "adjusted_at": self.adjusted_at}

@@ -39,15 +39,15 @@ def reset_seed(seed: int, stream: int, index: int) -> int:
 
 
 def rollout(envs, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dict:
-    """Run one episode in each env side by side, pursuing the goals ``choose_goals(desired)``
-    returns. With ``rng`` the agent explores; without, it acts deterministically.
+    """Run one episode in each env side by side, pursuing the goals ``choose_goals(desired,
+    first_obs)`` returns. With ``rng`` the agent explores; without, it acts deterministically.
 
     A rollout ends at the time limit, or, on tasks with ``end_on_success``, at the step
     its goal is reached. Success is the goal being reached at the last step.
     """
     first = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds)]
     desired = np.stack([o["desired_goal"] for o in first]).astype(np.float32)
-    goals = choose_goals(desired)
+    goals = choose_goals(desired, np.stack([o["observation"] for o in first]).astype(np.float32))
     E, T = len(envs), envs[0].spec.max_episode_steps
     obs = np.zeros((E, T + 1, first[0]["observation"].shape[0]), np.float32)
     ag = np.zeros((E, T + 1, desired.shape[1]), np.float32)
@@ -105,7 +105,7 @@ def updates_after(config: TrainConfig, steps: int, counters: dict) -> int:
 def evaluate(test_envs, task: Task, agent: DDPG, seed: int) -> float:
     """Test success: deterministic rollouts on desired goals, the same goals every epoch."""
     seeds = [reset_seed(seed, TEST_STREAM, i) for i in range(len(test_envs))]
-    return float(rollout(test_envs, task, agent, seeds, lambda desired: desired)["success"].mean())
+    return float(rollout(test_envs, task, agent, seeds, lambda desired, first_obs: desired)["success"].mean())
 
 
 def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
@@ -153,14 +153,18 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
             losses, reached, rollout_rows = [], [], []
             for _ in range(config.cycles_per_epoch):
                 seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(len(envs))]
-                choose = lambda desired: selector.behavior_goals(desired, buffer, agent, rng)  # noqa: E731
+                choose = lambda desired, first_obs: selector.behavior_goals(  # noqa: E731
+                    desired, buffer, agent, rng, start_obs=first_obs)
                 episodes = rollout(envs, task, agent, seeds, choose, rng)
                 for i, L in enumerate(episodes["length"]):
                     buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
                                          episodes["actions"][i, :L], episodes["goals"][i],
                                          episodes["desired"][i], bool(episodes["success"][i]))
                     agent.obs_norm.update(episodes["obs"][i, : L + 1])
-                    agent.goal_norm.update(np.concatenate([episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]))
+                    seen = [episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]
+                    if not np.array_equal(episodes["goals"][i], episodes["desired"][i]):
+                        seen.append(episodes["desired"][i : i + 1])  # so a far desired goal is not clipped
+                    agent.goal_norm.update(np.concatenate(seen))
                 rollout_rows += rollout_records(counters["epoch"] + 1, counters["episodes"], episodes)
                 steps = int(episodes["length"].sum())
                 counters["env_steps"] += steps

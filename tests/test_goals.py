@@ -144,6 +144,45 @@ def test_omega_picks_the_lowest_density_achievable_candidate(critic):
             np.testing.assert_array_equal(info["goals"][i], cands[expected])
 
 
+def test_omega_cutoff_reads_q_from_each_rollouts_own_start():
+    config = make_config(goals="omega", n_g=40)
+    buffer = filled_buffer()
+    agent = make_agent(config, buffer)
+    selector = goals.make_selector("omega", config)
+    selector.cutoff = 0.0
+    starts = np.stack([buffer.obs[0, 0], buffer.obs[3, 5], buffer.obs[5, 2]])  # three different starts
+    info = selector.inspect(DESIRED, buffer, agent, np.random.default_rng(2), start_obs=starts)
+    for i, cands in enumerate(info["candidates"]):
+        np.testing.assert_allclose(info["q"][i], agent.q_value(np.repeat(starts[i : i + 1], len(cands), 0), cands),
+                                   rtol=1e-5)
+    stored_start = buffer.obs[len(buffer) - 1, 0]  # without start_obs: the start of the latest episode
+    other = goals.make_selector("omega", config).inspect(DESIRED, buffer, agent, np.random.default_rng(2))
+    assert not np.allclose(info["q"][1], agent.q_value(np.repeat(stored_start[None], 40, 0), info["candidates"][1]))
+    assert other["q"].shape == info["q"].shape
+    with pytest.raises(ValueError, match=r"start_obs must be \(E, obs_dim\)"):
+        selector.inspect(DESIRED, buffer, agent, np.random.default_rng(2), start_obs=starts[:2])
+
+
+def test_omega_refuses_the_next_state_reading():
+    config = make_config(goals="omega", critic="successor", phi_state="next")
+    buffer = filled_buffer()
+    with pytest.raises(ValueError, match="use --phi-state current"):
+        goals.make_selector("omega", config).inspect(DESIRED, buffer, make_agent(config, buffer),
+                                                      np.random.default_rng(0))
+
+
+def test_a_far_desired_goal_reaches_the_goal_normaliser(tmp_path):
+    config = TrainConfig.for_task("point-umaze", goals="achieved", steps=1500, cycles_per_epoch=1,
+                                  updates_per_cycle=2, batch_size=16, hidden=16, layers=1, selector_warmup=2)
+    from esm_lite.runs import Run
+    from esm_lite.successor import load_run
+    train(config, tmp_path / "run", progress_bar=False)
+    _, agent, buffer = load_run(Run(tmp_path / "run").dir)
+    n_goal_rows = int(sum(buffer.length[: len(buffer)] + 1)) + len(buffer)  # achieved goals + behaviour goals
+    extra = int(sum(not np.array_equal(buffer.behavior_goal[i], buffer.desired_goal[i]) for i in range(len(buffer))))
+    assert extra > 0 and agent.goal_norm.count == n_goal_rows + extra
+
+
 def test_mixture_probability_stays_in_0_1():
     rng = np.random.default_rng(0)
     for scale in (0.0, 1.0, 10.0, 1e3):
