@@ -25,16 +25,23 @@ from sklearn.neighbors import KernelDensity
 from . import matching
 
 
-class HERSelector:
-    """HER: every rollout pursues its own desired goal (Sec. V-B)."""
+class GoalSelector:
+    """The interface every behaviour-goal selector implements (Alg. 1 line 3).
 
-    name = "her"
+    ``behavior_goals`` returns the goals of one cycle's rollouts; ``state_dict`` and
+    ``load_state_dict`` carry whatever the selector keeps between cycles, so that a resumed
+    run equals an uninterrupted one. To add a selector: subclass this (or ``WarmupSelector``),
+    give it a ``name``, register it in ``SELECTORS`` and in ``esm_lite.methods.SELECTORS``.
+    """
+
+    name = ""
 
     def __init__(self, config=None):
-        pass
+        self.config = _settings(config)
 
     def behavior_goals(self, desired_goals: np.ndarray, buffer, agent, rng, start_obs=None) -> np.ndarray:
-        return np.array(desired_goals, dtype=np.float32, copy=True)
+        """(E, goal_dim) behaviour goals for rollouts with these desired goals and first observations."""
+        raise NotImplementedError
 
     def state_dict(self) -> dict:
         return {}
@@ -43,12 +50,18 @@ class HERSelector:
         pass
 
 
-class _WarmupSelector(HERSelector):
+class HERSelector(GoalSelector):
+    """HER: every rollout pursues its own desired goal (Sec. V-B)."""
+
+    name = "her"
+
+    def behavior_goals(self, desired_goals: np.ndarray, buffer, agent, rng, start_obs=None) -> np.ndarray:
+        return np.array(desired_goals, dtype=np.float32, copy=True)
+
+
+class WarmupSelector(GoalSelector):
     """Alg. 3: desired goals while the buffer holds fewer than ``selector_warmup`` episodes,
     then ``select`` every cycle."""
-
-    def __init__(self, config=None):
-        self.config = _settings(config)
 
     def behavior_goals(self, desired_goals, buffer, agent, rng, start_obs=None) -> np.ndarray:
         desired_goals = np.asarray(desired_goals, dtype=np.float32)
@@ -56,8 +69,11 @@ class _WarmupSelector(HERSelector):
             return desired_goals.copy()
         return self.select(desired_goals, buffer, agent, rng, start_obs).astype(np.float32)
 
+    def select(self, desired_goals, buffer, agent, rng, start_obs=None) -> np.ndarray:
+        raise NotImplementedError
 
-class AchievedSelector(_WarmupSelector):
+
+class AchievedSelector(WarmupSelector):
     """ACHIEVED: each rollout pursues an achieved goal drawn uniformly from the buffer (Sec. V-B)."""
 
     name = "achieved"
@@ -107,7 +123,7 @@ def _phi(agent, obs, goal) -> np.ndarray:
         return agent.critic.phi(*agent.inputs(obs, goal)).numpy()
 
 
-class ESMSelector(_WarmupSelector):
+class ESMSelector(WarmupSelector):
     """ESM (Alg. 3): every cycle, the k_g goals of Alg. 2; each rollout pursues one of them,
     drawn uniformly (without replacement while there are enough)."""
 
@@ -185,7 +201,7 @@ class GoalDensity:
         return self.kde.score_samples(self.standardise(goals))
 
 
-class OMEGASelector(_WarmupSelector):
+class OMEGASelector(WarmupSelector):
     """OMEGA (Pitis et al. 2020): each rollout pursues, with probability ``alpha``, its
     desired goal (if that clears the achievability cutoff), and otherwise the lowest-density
     achievable goal among n_g achieved goals sampled from the buffer.
