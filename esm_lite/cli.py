@@ -91,7 +91,12 @@ def sweep_command(args) -> int:
         for job in jobs:
             print(f"{job.action:6s} {job.out}")
         return 0
-    failed = run_sweep(jobs, args.backend, args.workers, args.address, progress_bar=not args.no_progress)
+    try:
+        failed = run_sweep(jobs, args.backend, args.workers, args.address, progress_bar=not args.no_progress)
+    except KeyboardInterrupt:
+        print("interrupted: every run keeps its last finished epoch; the same command continues them",
+              file=sys.stderr)
+        return 130
     for job, error in failed:
         print(f"error: {job.out}: {error}", file=sys.stderr)
     print(f"{len(jobs) - len(failed)} of {len(jobs)} runs finished in {args.out}; "

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
 import statistics
 from collections import defaultdict
 from dataclasses import dataclass, field, fields
@@ -201,11 +202,27 @@ def _run_local(todo, workers, command, finished) -> None:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)  # `kill` stops the workers too
+    try:
         futures = {pool.submit(run_job, j.config, str(j.out), command): j for j in todo}
         for future in as_completed(futures):
             error = future.exception()
             finished(futures[future], None if error is None else f"{type(error).__name__}: {error}")
+    except BaseException:
+        # stop the running jobs now; each checkpoint holds its last finished epoch, and the
+        # same sweep command continues them
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    pool.shutdown()
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _run_ray(todo, workers, address, command, finished) -> None:
