@@ -135,10 +135,19 @@ def _fetch(env_id: str, description: str, **train_defaults) -> dict:
     )
 
 
-# Measured on point-umaze, seed 0: with action_l2 = 1 the 0/1 returns (Q <= 1) are too small
-# against the action penalty and the policy barely moves (0.0 test success at 100k steps);
-# with 0.01 it reaches 1.0 at about 17k steps.
-_MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, updates_per_cycle=200, hidden=64, action_l2=0.01)
+# The maze defaults, chosen by sweeps on point-umaze with HER and the UVFA critic on tuning
+# seeds 100-102 (data/sweeps/point-umaze-tuning/, data/RESULTS.md), never on the seeds
+# that report them:
+# - gamma 0.99: paths of 100-300 steps; with 0.98 the return at the start is ~0.98^200.
+# - twin_q (TD3's clipped double Q): without it, policies fell back into pushing against the
+#   wall between start and goal, and test success jumped between 0 and 1.
+# - actor_lr 3e-4 and polyak 0.98: a slower actor and targets held what was learnt (with
+#   1e-3 one tuning seed's actions shrank to ~0.02 and it never left the start corridor).
+# - updates_per_step 0.5: updates in proportion to env steps, the same for every selector
+#   (200 updates per cycle gave selectors with short rollouts many more updates per step).
+# - action_l2 0.01: with 1 the point mass barely moves, with 0.001 or 0.05 tuning seeds failed.
+_MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, updates_per_step=0.5, hidden=64,
+                      action_l2=0.01, gamma=0.99, twin_q=1, actor_lr=3e-4, polyak=0.98)
 
 TASKS: dict[str, Task] = {
     name: Task(name=name, **spec)
