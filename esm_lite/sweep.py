@@ -330,7 +330,7 @@ def report(folder: str | os.PathLike, write_csv: bool = True) -> str:
             writer = csv.DictWriter(fh, fieldnames=keys)
             writer.writeheader()
             writer.writerows(summaries)
-    lines = ["| setting | seeds | env steps | steps to 0.5 | steps to 0.9 (reached) | held >= 0.9 after first "
+    lines = ["| setting | seeds | env steps | steps to 0.5 | steps to 0.9 (reached) | held >= 0.9 after first (min) "
              "| final test (min) | final behaviour | wall-clock s |",
              "|---|---|---|---|---|---|---|---|---|"]
     for setting, runs in sorted(groups.items()):
@@ -346,7 +346,7 @@ def report(folder: str | os.PathLike, write_csv: bool = True) -> str:
             f"| {setting} | {len(runs)} ({seeds}){f', {unfinished} unfinished' if unfinished else ''} "
             f"| {budget:,.0f} | {_median([r['steps_to_0.5'] for r in runs], budget)} "
             f"| {_median([r['steps_to_0.9'] for r in runs], budget)} ({reached}/{len(runs)}) "
-            f"| {_fmt(statistics.median(held) if held else None, '{:.0%}')} "
+            f"| {_fmt(statistics.median(held) if held else None, '{:.0%}')} ({_fmt(min(held) if held else None, '{:.0%}')}) "
             f"| {_fmt(statistics.median(finals) if finals else None)} ({_fmt(min(finals) if finals else None)}) "
             f"| {_fmt(statistics.median(behav) if behav else None)} "
             f"| {_fmt(statistics.median(walls) if walls else None, '{:,.0f}')} |")
