@@ -29,11 +29,11 @@ import torch
 
 from esm_lite.buffer import EpisodeBuffer
 from esm_lite.config import TrainConfig
-from esm_lite.figures import curves_on_step_grid, fig2_budget, steps_to
+from esm_lite.figures import behaviour_goal_stats, curves_on_step_grid, fig2_budget, steps_to
 from esm_lite.methods import style
 from esm_lite.sweep import Sweep, run_sweep
 from esm_lite.tasks import get_task
-from esm_lite.runs import read_progress, read_rollouts
+from esm_lite.runs import read_progress
 from esm_lite.train import make_agent
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "fig2"
@@ -169,29 +169,22 @@ def report(task: str) -> None:
 def collapse(task: str, methods=("successor-esm",)) -> None:
     """Per seed, in thirds of its training rollouts after the warm-up: the behaviour goals'
     mean distance from the start cell, the share within delta_g of it, the mean rollout
-    length and the share of rollouts that reached their goal (from rollouts.csv)."""
+    length and the share of rollouts that reached their goal (figures.behaviour_goal_stats)."""
     t = get_task(task)
-    start, delta = t.cell_xy("r"), t.distance_threshold
-    print(f"{task}: behaviour goals relative to the start cell {start.tolist()} (delta_g {delta}); "
-          "each cell: first / second / last third of the rollouts after the warm-up")
+    print(f"{task}: behaviour goals relative to the start cell {t.cell_xy('r').tolist()} (delta_g "
+          f"{t.distance_threshold}); each cell: first / second / last third of the rollouts after the warm-up")
     print(f"{'method':16s} {'seed':6s} {'distance from start':>22s} {'share within delta_g':>22s} "
-          f"{'rollout length':>18s} {'reached':>18s}")
+          f"{'rollout length':>18s} {'reached':>20s}")
     for method in methods:
-        for path in sorted((DATA / task / method).glob("seed*/rollouts.csv")):
-            warmup = json.loads((path.parent / "config.json").read_text())["settings"]["selector_warmup"]
-            rows = [r for r in read_rollouts(path) if r["episode"] >= warmup]
-            if len(rows) < 3:
+        for run in sorted((DATA / task / method).glob("seed*")):
+            stats = behaviour_goal_stats(run, task)
+            if stats is None:
                 continue
-            bg = np.array([[r[k] for k in r if k.startswith("bg_")] for r in rows])
-            distance = np.linalg.norm(bg - start, axis=1)
-            length = np.array([r["length"] for r in rows])
-            reached = np.array([r["reached"] for r in rows])
-            thirds = np.array_split(np.arange(len(rows)), 3)
 
-            def cell(x, fmt):
-                return " / ".join(fmt.format(x[i].mean()) for i in thirds)
-            print(f"{method:16s} {path.parent.name:6s} {cell(distance, '{:.2f}'):>22s} "
-                  f"{cell(distance <= delta, '{:.0%}'):>22s} {cell(length, '{:.0f}'):>18s} {cell(reached, '{:.2f}'):>20s}")
+            def cell(name, fmt):
+                return " / ".join(fmt.format(x) for x in stats[name])
+            print(f"{method:16s} {run.name:6s} {cell('distance', '{:.2f}'):>22s} {cell('near_start', '{:.0%}'):>22s} "
+                  f"{cell('length', '{:.0f}'):>18s} {cell('reached', '{:.2f}'):>20s}")
 
 
 def main(argv=None) -> int:

@@ -191,6 +191,28 @@ def fig4(data: str | Path = DATA, task: str = FIG2_TASK):
                          "Fig. 4 (lite): reaching the selected behaviour goals")
 
 
+def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict | None:
+    """Where a run's behaviour goals lay, per part of its training rollouts after the warm-up
+    (thirds by default), from its rollouts.csv: ``distance`` (mean distance of the goals from
+    the maze's start cell), ``near_start`` (share within delta_g of it), ``length`` (mean
+    rollout length) and ``reached`` (share of rollouts that reached their goal); each an array
+    of ``parts`` values. None when fewer than ``parts`` rollouts followed the warm-up."""
+    from .runs import read_rollouts
+    from .tasks import get_task
+
+    run_dir, t = Path(run_dir), get_task(task)
+    warmup = json.loads((run_dir / "config.json").read_text())["settings"]["selector_warmup"]
+    rows = [r for r in read_rollouts(run_dir / "rollouts.csv") if r["episode"] >= warmup]
+    if len(rows) < parts:
+        return None
+    goals = np.array([[r[k] for k in r if k.startswith("bg_")] for r in rows])
+    distance = np.linalg.norm(goals - t.cell_xy("r"), axis=1)
+    columns = {"distance": distance, "near_start": distance <= t.distance_threshold,
+               "length": np.array([r["length"] for r in rows]), "reached": np.array([r["reached"] for r in rows])}
+    split = np.array_split(np.arange(len(rows)), parts)
+    return {name: np.array([values[i].mean() for i in split]) for name, values in columns.items()}
+
+
 FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4}
 
 
