@@ -5,6 +5,7 @@
     python benchmarks/fig2.py run --steps 20000 --successor-baselines   # also HER/ACHIEVED/OMEGA on psi^T phi
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
     python benchmarks/fig2.py collapse                  # where ESM's behaviour goals lie, per seed
+    python benchmarks/fig2.py psi                       # how much psi varies at the end of each ESM run
 
 Runs go to data/fig2/TASK/CRITIC-GOALS/seedK/ with the task's training defaults
 (esm_lite.tasks) and differ only in --goals and --critic: the baselines on the UVFA critic
@@ -187,10 +188,28 @@ def collapse(task: str, methods=("successor-esm",)) -> None:
                   f"{cell('length', '{:.0f}'):>18s} {cell('reached', '{:.2f}'):>20s}")
 
 
+def psi(task: str, methods=("successor-esm",)) -> None:
+    """Per seed with a checkpoint on this machine: how much psi varies over its final buffer
+    (successor.psi_spread: percentiles of F over 256 transitions, effective rank of Psi)."""
+    from esm_lite.successor import load_run, psi_spread
+
+    print(f"{task}: psi at the end of each run, 256 transitions from its buffer (F off the diagonal)")
+    print(f"{'method':16s} {'seed':6s} {'F 5%':>6s} {'F 50%':>6s} {'F 95%':>6s} {'eff. rank':>9s}")
+    for method in methods:
+        for run in sorted((DATA / task / method).glob("seed*")):
+            if not (run / "checkpoint.pt").exists():
+                print(f"{method:16s} {run.name:6s} (no checkpoint here: checkpoints are not committed)")
+                continue
+            _, agent, buffer = load_run(run)
+            x = psi_spread(agent, buffer)
+            print(f"{method:16s} {run.name:6s} {x['F_p05']:6.2f} {x['F_p50']:6.2f} {x['F_p95']:6.2f} "
+                  f"{x['effective_rank']:9.2f}")
+
+
 def main(argv=None) -> int:
     global DATA
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("estimate", "run", "report", "collapse"))
+    parser.add_argument("command", choices=("estimate", "run", "report", "collapse", "psi"))
     parser.add_argument("--task", default="point-medium")
     parser.add_argument("--steps", type=int, default=20_000, help="budget of environment steps per run")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -208,6 +227,8 @@ def main(argv=None) -> int:
     elif args.command == "run":
         run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers)
         report(args.task)
+    elif args.command == "psi":
+        psi(args.task, args.methods or ("successor-esm",))
     elif args.command == "collapse":
         collapse(args.task, args.methods or ("successor-esm",))
     else:

@@ -176,3 +176,12 @@ def test_fig3_draws_seeds_and_budget_from_data(tmp_path):
     assert "3 seeds" in text and "3,000" in text
     with pytest.raises(FileNotFoundError, match="no Fig. 3 runs"):
         fig3(data=tmp_path / "empty")
+
+
+def test_effective_rank_counts_directions():
+    from esm_lite.successor import effective_rank
+    rng = np.random.default_rng(0)
+    one_direction = np.outer(rng.random(50) + 0.5, rng.normal(size=8))
+    assert effective_rank(one_direction) == pytest.approx(1.0, abs=1e-6)
+    assert effective_rank(np.eye(8)) == pytest.approx(8.0)
+    assert 1.0 < effective_rank(rng.normal(size=(50, 8))) <= 8.0
