@@ -93,7 +93,7 @@ class TrainConfig:
                              "returns up to 1/(1-gamma): use --terminal-on-success 1, or --unit-features 0")
         if self.k > self.n:
             raise ValueError(f"--k ({self.k}) must not exceed --n ({self.n}): U is a subset of the n sampled transitions")
-        if self.goals == "esm" and self.critic != "successor":
+        if self.goals.startswith("esm") and self.critic != "successor":
             raise ValueError("--goals esm scores goals with psi and phi of the successor critic: "
                              "use it with --critic successor")
         if self.k_g > self.n_g:

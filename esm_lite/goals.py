@@ -11,7 +11,9 @@ resumed run equals an uninterrupted one.
 - ``achieved``  achieved goals drawn uniformly from the buffer (ACHIEVED, Sec. V-B)
 - ``omega``     the lowest-density achievable achieved goal, mixed with the desired goal
                 (OMEGA, Pitis et al. 2020, "Maximum Entropy Gain Exploration")
-- ``esm``       successor matching, Alg. 2 inside Alg. 3 (Sec. IV-B)
+- ``esm``       successor matching, Alg. 2 inside Alg. 3 (Sec. IV-B), as written
+- ``esm-relative`` this repository's variant of ESM, not the paper's: Eq. (6) minus the
+                value the start already has (see ESMRelativeSelector)
 
 The three selectors other than ``her`` pursue desired goals until the buffer holds
 ``selector_warmup`` episodes (Alg. 3 line 4), then re-select every cycle (line 6).
@@ -85,7 +87,7 @@ class AchievedSelector(WarmupSelector):
 # ----- ESM -----------------------------------------------------------------------
 
 
-def successor_matching(buffer, agent, rng, n: int, k: int, n_g: int, k_g: int) -> dict:
+def successor_matching(buffer, agent, rng, n: int, k: int, n_g: int, k_g: int, start_obs=None) -> dict:
     """Alg. 2 on the successor critic; returns every intermediate, for inspection.
 
     Lines 1-4: n transitions (s_i, a_i) and psi(s_i, a_i); line 5: F; line 6: U, the k
@@ -105,6 +107,9 @@ def successor_matching(buffer, agent, rng, n: int, k: int, n_g: int, k_g: int) -
     candidates = buffer.sample_achieved_goals(n_g, rng)
     phi_UG = _phi(agent, np.repeat(phi_obs[U], n_g, axis=0), np.tile(candidates, (len(U), 1)))
     scores = matching.goal_scores(psi[U], phi_UG.reshape(len(U), n_g, -1))
+    if start_obs is not None:  # esm-relative (this repository's variant): minus |U| Q(s_0, g_j)
+        q_start = np.mean([agent.q_value(np.repeat(s0[None], n_g, axis=0), candidates) for s0 in start_obs], axis=0)
+        scores = scores - len(U) * q_start
     chosen = matching.select_goals(scores, k_g)
     return dict(ep=ep, t=t, psi=psi, F=F, U=U, candidates=candidates, scores=scores, chosen=chosen,
                 goals=candidates[chosen])
@@ -287,7 +292,26 @@ class OMEGASelector(WarmupSelector):
         self.cutoff, self.lowest_seen, self.adjusted_at = state["cutoff"], state["lowest_seen"], state["adjusted_at"]
 
 
-SELECTORS = {"her": HERSelector, "achieved": AchievedSelector, "omega": OMEGASelector, "esm": ESMSelector}
+class ESMRelativeSelector(ESMSelector):
+    """esm-relative: THIS REPOSITORY'S VARIANT, NOT THE PAPER'S METHOD. Eq. (6) scores each
+    candidate by the Q summed over U, which favours goals reachable from everywhere, the start
+    included; this variant scores sum_{i in U} Q(s_i, g) - |U| Q(s_0, g), the value from U
+    beyond what the start already has, so goals the agent already reaches from its own start
+    (s_0: the rollouts' first observations) score low and goals at the frontier high."""
+
+    name = "esm-relative"
+
+    def select(self, desired_goals, buffer, agent, rng, start_obs=None) -> np.ndarray:
+        c = self.config
+        if start_obs is None:
+            start_obs = buffer.obs[(buffer.n_added - 1) % buffer.capacity, :1]
+        G = successor_matching(buffer, agent, rng, c.n, c.k, c.n_g, c.k_g, start_obs=np.asarray(start_obs))["goals"]
+        E = len(desired_goals)
+        return G[rng.choice(len(G), size=E, replace=E > len(G))]
+
+
+SELECTORS = {"her": HERSelector, "achieved": AchievedSelector, "omega": OMEGASelector, "esm": ESMSelector,
+             "esm-relative": ESMRelativeSelector}
 
 
 def _settings(config):

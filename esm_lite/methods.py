@@ -15,6 +15,7 @@ SELECTORS = {  # goals -> (label, colour)
     "achieved": ("ACHIEVED", "tab:orange"),
     "omega": ("OMEGA", "tab:green"),
     "esm": ("ESM", "tab:red"),
+    "esm-relative": ("ESM-relative (this repo's variant)", "tab:purple"),
 }
 CRITICS = {  # critic -> (label, line style)
     "uvfa": ("UVFA", "-"),

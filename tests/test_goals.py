@@ -106,6 +106,23 @@ def test_esm_selector_pursues_the_chosen_goals():
     assert {tuple(g) for g in out} <= {tuple(g) for g in chosen}
 
 
+def test_esm_relative_scores_subtract_the_value_from_the_start():
+    config = make_config(critic="successor", goals="esm-relative")
+    buffer = filled_buffer()
+    agent = make_agent(config, buffer)
+    start = buffer.obs[2, :1]
+    plain = goals.successor_matching(buffer, agent, np.random.default_rng(3), n=16, k=4, n_g=6, k_g=2)
+    relative = goals.successor_matching(buffer, agent, np.random.default_rng(3), n=16, k=4, n_g=6, k_g=2,
+                                        start_obs=start)
+    q_start = agent.q_value(np.repeat(start, 6, 0), plain["candidates"])
+    np.testing.assert_allclose(relative["scores"], plain["scores"] - 4 * q_start, rtol=1e-5, atol=1e-6)
+    out = goals.make_selector("esm-relative", config).behavior_goals(DESIRED, buffer, agent, np.random.default_rng(3),
+                                                                      start_obs=np.repeat(start, 3, 0))
+    assert {tuple(g) for g in out} <= {tuple(g) for g in relative["candidates"]}
+    with pytest.raises(ValueError, match="use it with --critic successor"):
+        make_config(critic="uvfa", goals="esm-relative")
+
+
 def test_esm_refuses_the_uvfa_critic():
     with pytest.raises(ValueError, match=re.escape("use it with --critic successor")):
         make_config(critic="uvfa", goals="esm")
