@@ -21,6 +21,8 @@ from pathlib import Path
 
 from .config import TrainConfig
 
+# settings a continued run may change: the budget, and when evaluations happen (training is the same)
+RESUMABLE_CHANGES = ("steps", "eval_every", "cycles_per_epoch")
 COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavior_success",
            "critic_loss", "actor_loss", "wall_s"]
 
@@ -102,10 +104,11 @@ class Run:
             stored = json.loads(self.config_path.read_text())["settings"]
             defaults = {f.name: f.default for f in fields(TrainConfig)}  # settings added since
             differ = [f"{k}: {stored.get(k, defaults[k])!r} -> {v!r}" for k, v in config.to_dict().items()
-                      if k != "steps" and stored.get(k, defaults[k]) != v]
+                      if k not in RESUMABLE_CHANGES and stored.get(k, defaults[k]) != v]
             if differ:
                 raise ValueError(f"the run in {self.dir} was made with other settings ({'; '.join(differ)}); "
-                                 "only --steps may change on resume (a run continued): choose another --out")
+                                 "only --steps may change on resume (and the evaluation schedule: --eval-every, --cycles-per-epoch): "
+                                 "choose another --out")
 
     def write_config(self, config: TrainConfig, wall_s: float, status: str, command: str | None = None) -> None:
         """config.json: settings and provenance; every invocation appends a session (its

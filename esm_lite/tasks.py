@@ -146,7 +146,9 @@ def _fetch(env_id: str, description: str, **train_defaults) -> dict:
 # - updates_per_step 0.5: updates in proportion to env steps, the same for every selector
 #   (200 updates per cycle gave selectors with short rollouts many more updates per step).
 # - action_l2 0.01: with 1 the point mass barely moves, with 0.001 or 0.05 tuning seeds failed.
-_MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, updates_per_step=0.5, hidden=64,
+# - eval_every 1000: an evaluation every 1,000 env steps for every selector (the tuning runs
+#   evaluated every 5 cycles; when evaluations happen does not change training).
+_MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, eval_every=1000, updates_per_step=0.5, hidden=64,
                       action_l2=0.01, gamma=0.99, twin_q=1, actor_lr=3e-4, polyak=0.98)
 
 TASKS: dict[str, Task] = {

@@ -14,6 +14,7 @@ same rows as an uninterrupted one.
 """
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from dataclasses import fields
@@ -102,6 +103,16 @@ def updates_after(config: TrainConfig, steps: int, counters: dict) -> int:
     return int(credit)
 
 
+def epoch_ends(config: TrainConfig, cycles: int, steps: int) -> bool:
+    """Whether an epoch that has run ``cycles`` cycles and collected ``steps`` env steps ends
+    here: after ``cycles_per_epoch`` cycles, or, with ``eval_every`` > 0, once it has
+    ``eval_every`` env steps (so that evaluations are evenly spaced in env steps, however
+    short the rollouts)."""
+    if config.eval_every > 0:
+        return steps >= config.eval_every
+    return cycles >= config.cycles_per_epoch
+
+
 def evaluate(test_envs, task: Task, agent: DDPG, seed: int) -> float:
     """Test success: deterministic rollouts on desired goals, the same goals every epoch."""
     seeds = [reset_seed(seed, TEST_STREAM, i) for i in range(len(test_envs))]
@@ -151,7 +162,10 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     try:  # Alg. 1's epochs until the budget is spent; each epoch ends by writing the run folder
         while counters["env_steps"] < config.steps:
             losses, reached, rollout_rows = [], [], []
-            for _ in range(config.cycles_per_epoch):
+            epoch_start = counters["env_steps"]
+            for cycle in itertools.count():
+                if epoch_ends(config, cycle, counters["env_steps"] - epoch_start):
+                    break
                 seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(len(envs))]
                 choose = lambda desired, first_obs: selector.behavior_goals(  # noqa: E731
                     desired, buffer, agent, rng, start_obs=first_obs)

@@ -205,3 +205,20 @@ def test_updates_per_step_follow_the_env_steps(tmp_path):
     for row in rows:
         assert row["updates"] == int(0.3 * row["env_steps"] + 1e-9)
     assert rows[-1]["updates"] != TINY["updates_per_cycle"] * rows[-1]["episodes"] / config.episodes_per_cycle
+
+
+def test_eval_every_spaces_evaluations_and_leaves_training_unchanged(tmp_path):
+    base = tiny_config("point-umaze", steps=2400, cycles_per_epoch=2)
+    by_cycles = train(base, tmp_path / "cycles", progress_bar=False)
+    spaced = train(tiny_config("point-umaze", steps=2400, cycles_per_epoch=2, eval_every=500), tmp_path / "steps",
+                   progress_bar=False)
+    rows = read_progress(spaced.progress_path)
+    steps = [r["env_steps"] for r in rows]
+    assert all(b - a >= 500 for a, b in zip([0] + steps, steps))  # each epoch holds at least 500 env steps
+    assert len(rows) != len(read_progress(by_cycles.progress_path))
+
+    def training(run):  # the training rollouts, without the epoch they fell in
+        with open(run.rollouts_path, newline="") as fh:
+            return [{k: v for k, v in r.items() if k != "epoch"} for r in csv.DictReader(fh)]
+    assert training(spaced) == training(by_cycles)
+    assert rows[-1]["updates"] == read_progress(by_cycles.progress_path)[-1]["updates"]
