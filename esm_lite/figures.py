@@ -14,7 +14,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .methods import style
+from .methods import method, style
 from .runs import read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -127,11 +127,11 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
     """
     folder = Path(folder)
     runs = {}
-    for method in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
-        rows = [read_progress(p) for p in sorted(method.glob("seed*/progress.csv"))]
+    for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
+        rows = [read_progress(p) for p in sorted(variant.glob("seed*/progress.csv"))]
         rows = [r for r in rows if r]
         if rows:
-            runs[method.name] = [(np.array([x["env_steps"] for x in r]), np.array([x[column] for x in r]))
+            runs[variant.name] = [(np.array([x["env_steps"] for x in r]), np.array([x[column] for x in r]))
                                  for r in rows]
     if not runs:
         raise FileNotFoundError(f"no runs under {folder}/METHOD/seed*/progress.csv; train them first "
@@ -159,9 +159,12 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str):
     folder = Path(data) / "fig2" / task
     curves = curves_on_step_grid(folder, column)
     planned = fig2_budget(folder)
-    panels = [("baselines on UVFA, ESM on the successor critic",
-               [m for m in curves if m.startswith("uvfa-") or m.startswith("successor-esm")]),
-              ("every selector on the successor critic", [m for m in curves if m.startswith("successor-")])]
+    def is_esm(m):
+        return method(m) is not None and method(m).critic == "successor" and method(m).goals == "esm"
+    panels = [("the paper's comparison: baselines on UVFA, ESM on the successor critic",
+               [m for m in curves if m.startswith("uvfa-") or is_esm(m)]),
+              ("on the successor critic (with this repository's ESM variant)",
+               [m for m in curves if m.startswith("successor-")])]
     panels = [(name, methods) for name, methods in panels if methods and (name == panels[0][0] or len(methods) > 1)]
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False, sharey=True)
     for ax, (name, methods) in zip(axes[0], panels):
