@@ -72,8 +72,9 @@ def select_diverse(F, k: int, first: int | None = None) -> np.ndarray:
 
     Starting from ``first`` (default: ``first_pick(F)``), each step adds the row
     whose largest similarity to the rows already chosen is smallest (ties: lower
-    index). With the distance 1 - F this is the farthest-point (k-center) greedy,
-    the reading we give to the paper's "shortest paths search with Dijkstra".
+    index). With the distance 1 - F this is the farthest-point (k-center) greedy: our
+    reading of the paper's "shortest paths search with Dijkstra", whose loop it shares
+    but not its rule (Dijkstra and Prim add the nearest vertex; this adds the farthest).
     """
     F = _check_similarity(F)
     n = F.shape[0]
