@@ -53,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     rep = sub.add_parser("report", help="a table per setting of the runs in a sweep folder; writes DIR/summary.csv")
     rep.add_argument("folder", help="the --out folder of a sweep (or any folder of run folders)")
+    rep.add_argument("--until", type=int, default=None,
+                     help="read every run only up to this many env steps (compare different budgets at one)")
     fig = sub.add_parser("figure", help="draw a figure of the paper from the runs stored in data/")
     fig.add_argument("name", help="which figure: " + ", ".join(FIGURES))
     fig.add_argument("--task", default=None, help="the task, for figures drawn per task")
@@ -108,7 +110,7 @@ def report_command(args) -> int:
     from .sweep import report
 
     try:
-        print(report(args.folder))
+        print(report(args.folder, until=args.until))
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -271,10 +271,13 @@ def held_share(rows: list[dict], level: float = 0.9) -> float | None:
     return sum(r["test_success"] >= level for r in later) / len(later) if later else None
 
 
-def summarize_run(run_dir: str | os.PathLike) -> dict:
-    """One row of summary.csv: the run's settings and how its test success went."""
+def summarize_run(run_dir: str | os.PathLike, until: int | None = None) -> dict:
+    """One row of summary.csv: the run's settings and how its test success went (with
+    ``until``, over its evaluations at or before that many env steps only)."""
     run = Run(run_dir)
     record, rows = run.record(), run.rows()
+    if until is not None:
+        rows = [r for r in rows if r["env_steps"] <= until]
     settings = record.get("settings", {})
     last = rows[-1] if rows else {}
     summary = {"run": str(Path(run_dir)), "seed": record.get("seed"), "status": record.get("status", "").split(";")[0],
@@ -312,13 +315,14 @@ def _fmt(x, pattern="{:.2f}"):
     return "-" if x is None else pattern.format(x)
 
 
-def report(folder: str | os.PathLike, write_csv: bool = True) -> str:
+def report(folder: str | os.PathLike, write_csv: bool = True, until: int | None = None) -> str:
     """A Markdown table per setting (median over its seeds) of the runs under ``folder``;
-    writes ``folder/summary.csv`` with one row per run."""
+    writes ``folder/summary.csv`` with one row per run. ``until``: read every run only up to
+    that many env steps (to compare runs of different budgets at the same one)."""
     import csv
 
     folder = Path(folder)
-    summaries = [summarize_run(p) for p in find_runs(folder)]
+    summaries = [summarize_run(p, until) for p in find_runs(folder)]
     groups: dict[str, list[dict]] = defaultdict(list)
     for s in summaries:
         setting = str(Path(s["run"]).relative_to(folder).parent) if Path(s["run"]) != folder else "."

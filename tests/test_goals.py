@@ -17,7 +17,8 @@ OBS_DIM, GOAL_DIM, ACT_DIM, T = 4, 2, 2, 12
 
 
 def make_config(**kw):
-    settings = dict(hidden=16, layers=1, successor_dim=8, n=16, k=4, n_g=6, k_g=2, selector_warmup=3)
+    settings = dict(hidden=16, layers=1, successor_dim=8, n=16, k=4, n_g=6, k_g=2, selector_warmup=3,
+                    updates_per_step=0.0, eval_every=0)
     return TrainConfig.for_task("point-umaze", **{**settings, **kw})
 
 
@@ -189,7 +190,7 @@ def test_omega_refuses_the_next_state_reading():
 
 
 def test_a_far_desired_goal_reaches_the_goal_normaliser(tmp_path):
-    config = TrainConfig.for_task("point-umaze", goals="achieved", steps=1500, cycles_per_epoch=1,
+    config = TrainConfig.for_task("point-umaze", updates_per_step=0.0, eval_every=0, goals="achieved", steps=1500, cycles_per_epoch=1,
                                   updates_per_cycle=2, batch_size=16, hidden=16, layers=1, selector_warmup=2)
     from esm_lite.runs import Run
     from esm_lite.successor import load_run
@@ -253,7 +254,7 @@ def test_unknown_selector_name():
 
 @pytest.mark.parametrize("name, critic", [("omega", "uvfa"), ("esm", "successor")])
 def test_training_records_the_behaviour_goals(tmp_path, name, critic):
-    config = TrainConfig.for_task("point-umaze", critic=critic, goals=name, steps=1200, cycles_per_epoch=2,
+    config = TrainConfig.for_task("point-umaze", updates_per_step=0.0, eval_every=0, critic=critic, goals=name, steps=1200, cycles_per_epoch=2,
                                   updates_per_cycle=2, batch_size=16, hidden=16, layers=1, n=16, k=4,
                                   n_g=8, k_g=2, selector_warmup=2)
     run = train(config, tmp_path / name, progress_bar=False)
@@ -306,7 +307,7 @@ def test_fig2_and_fig4_are_drawn_from_data(tmp_path, name):
 @pytest.mark.parametrize("name, critic", [("omega", "uvfa"), ("esm", "successor")])
 def test_resumed_selector_run_equals_uninterrupted(tmp_path, interrupted_run, name, critic):
     from esm_lite.train import read_progress
-    config = TrainConfig.for_task("point-umaze", critic=critic, goals=name, steps=1500, cycles_per_epoch=1,
+    config = TrainConfig.for_task("point-umaze", updates_per_step=0.0, eval_every=0, critic=critic, goals=name, steps=1500, cycles_per_epoch=1,
                                   updates_per_cycle=2, batch_size=16, hidden=16, layers=1, n=16, k=4,
                                   n_g=8, k_g=2, selector_warmup=2)
     full = train(config, tmp_path / "full", progress_bar=False)

@@ -7,12 +7,12 @@ import pytest
 from esm_lite.cli import main
 from esm_lite.config import TrainConfig
 from esm_lite.runs import invocation, read_progress
-from esm_lite.sweep import held_share, parse_grid, plan, report, run_sweep, setting_name
+from esm_lite.sweep import held_share, parse_grid, plan, report, run_sweep, setting_name, summarize_run
 from esm_lite.train import train
 
 # a few hundred steps of point-umaze: one epoch of 2 rollouts of up to 300 steps
 TINY = dict(task="point-umaze", steps=400, cycles_per_epoch=1, updates_per_cycle=5, batch_size=32,
-            hidden=16, layers=1)
+            hidden=16, layers=1, eval_every=0, updates_per_step=0.0)
 
 
 def rows_without_wall_clock(path):
@@ -124,4 +124,7 @@ def test_report_table_and_summary_csv(tmp_path, capsys):
     assert len(rows) == 4 and {r["setting.relabel_prob"] for r in rows} == {"0.5", "0.8"}
     assert {"steps_to_0.5", "steps_to_0.9", "held_0.9", "final_test", "final_behavior", "wall_s"} <= set(rows[0])
     assert main(["report", str(out)]) == 0 and "summary.csv" in capsys.readouterr().out
+    first = sorted(out.glob("*/seed0"))[0]
+    full, cut = summarize_run(first), summarize_run(first, until=int(read_progress(first / "progress.csv")[-1]["env_steps"]) - 1)
+    assert cut["evaluations"] == full["evaluations"] - 1 and cut["env_steps"] < full["env_steps"]
     assert main(["report", str(tmp_path / "nothing")]) == 2

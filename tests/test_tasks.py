@@ -28,7 +28,7 @@ def test_reward_matches_environment(name):
     env.close()
 
 
-@pytest.mark.parametrize("name", ["point-umaze", "point-medium", "point-large", "ant-umaze"])
+@pytest.mark.parametrize("name", ["point-umaze", "point-medium", "point-smaze", "point-large", "ant-umaze"])
 def test_mazes_have_fixed_start_and_far_goal(name):
     task = get_task(name)
     env = task.make_env()
@@ -41,6 +41,9 @@ def test_mazes_have_fixed_start_and_far_goal(name):
     spread = env.unwrapped.maze.maze_size_scaling  # reset noise stays within a cell
     assert np.ptp(starts, axis=0).max() < spread and np.ptp(goals, axis=0).max() < spread
     assert np.linalg.norm(starts.mean(0) - goals.mean(0)) > 2 * spread
+    # the map's S and G cells are where resets put the start and the goal
+    assert np.linalg.norm(starts.mean(0) - task.cell_xy("r")) < spread / 2
+    assert np.linalg.norm(goals.mean(0) - task.cell_xy("g")) < spread / 2
     env.close()
 
 

@@ -10,7 +10,9 @@ from esm_lite.cli import main
 from esm_lite.config import TrainConfig
 from esm_lite.train import COLUMNS, read_progress, train
 
-TINY = dict(steps=300, cycles_per_epoch=1, updates_per_cycle=5, batch_size=32, hidden=16, layers=1)
+# tiny runs: a fixed 5 updates per cycle and an evaluation per epoch, on every task
+TINY = dict(steps=300, cycles_per_epoch=1, updates_per_cycle=5, updates_per_step=0.0, eval_every=0, batch_size=32,
+            hidden=16, layers=1)
 
 
 def tiny_config(task="fetch-reach", **kw):
