@@ -194,6 +194,30 @@ def fig4(data: str | Path = DATA, task: str = FIG2_TASK):
                          "Fig. 4 (lite): reaching the selected behaviour goals")
 
 
+def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: int = 40_000):
+    """The maze defaults before and after the tuning sweeps: test success of HER on each
+    critic, from ``data/benchmarks/TASK/CRITIC-her/`` (the stable defaults) and
+    ``.../before-stable-defaults/CRITIC-her/`` (the old ones), read up to ``budget`` steps."""
+    folder = Path(data) / "benchmarks" / task
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
+    for ax, (title, sub) in zip(axes, (("before: the old maze defaults", folder / "before-stable-defaults"),
+                                       ("after: the stable maze defaults (esm_lite.tasks)", folder))):
+        names = [n for n in ("uvfa-her", "successor-her") if (sub / n).is_dir()]
+        if not names:
+            raise FileNotFoundError(f"no runs under {sub}/CRITIC-her/; see data/RESULTS.md for the commands")
+        curves = {}
+        for name, (steps, values, n) in curves_on_step_grid(sub, "test_success", points=80).items():
+            if name in names:
+                keep = steps <= budget
+                curves[name] = (steps[keep], values[:, keep], n)
+        plot_median_band(ax, curves, "test success rate (desired goal)")
+        ax.set_xlim(0, budget)
+        ax.set_title(f"{title}\n{task}: median, 25-75th pct; to {budget:,} env steps", fontsize=9)
+    fig.suptitle("A learner that keeps what it learns: HER on the maze, before and after")
+    fig.tight_layout()
+    return fig
+
+
 def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict | None:
     """Where a run's behaviour goals lay, per part of its training rollouts after the warm-up
     (thirds by default), from its rollouts.csv: ``distance`` (mean distance of the goals from
@@ -216,7 +240,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
     return {name: np.array([values[i].mean() for i in split]) for name, values in columns.items()}
 
 
-FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4}
+FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4, "maze-defaults": maze_defaults}
 
 
 def save(fig, path: str | Path) -> Path:
