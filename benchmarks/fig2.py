@@ -131,7 +131,7 @@ def last_test(task: str, method: str) -> list[float]:
 def test_at(task: str, method: str, mark: float) -> tuple[float, int, int] | None:
     """(median, seeds read, seeds) of each seed's last evaluation at or before ``mark`` env
     steps, over the seeds that ran that far; None when none did."""
-    runs = [read_progress(p) for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
+    runs = [r for r in (read_progress(p) for p in sorted((DATA / task / method).glob("seed*/progress.csv"))) if r]
     values = [[r for r in rows if r["env_steps"] <= mark][-1]["test_success"]
               for rows in runs if rows[0]["env_steps"] <= mark <= rows[-1]["env_steps"]]
     return (float(np.median(values)), len(values), len(runs)) if values else None
@@ -139,7 +139,7 @@ def test_at(task: str, method: str, mark: float) -> tuple[float, int, int] | Non
 
 def seeds_ever(task: str, method: str, level: float = 0.5) -> str:
     """How many seeds had a test success >= level at some evaluation, as 'hits/seeds'."""
-    runs = [read_progress(p) for p in sorted((DATA / task / method).glob("seed*/progress.csv"))]
+    runs = [r for r in (read_progress(p) for p in sorted((DATA / task / method).glob("seed*/progress.csv"))) if r]
     return f"{sum(max(r['test_success'] for r in rows) >= level for rows in runs)}/{len(runs)}"
 
 

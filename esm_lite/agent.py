@@ -11,11 +11,17 @@ Sec. III-A) and the target is clipped to that reachable range. Target networks f
 the online ones by Polyak averaging, after every update or, with ``target_update=cycle``,
 once after each cycle's updates (the DDPG+HER baseline's schedule).
 
+Two options from TD3 (Fujimoto et al. 2018), off by default and on in the maze defaults
+(``twin_q``): clipped double Q, two critics whose smaller target Q is the bootstrap (the
+actor follows the first), and target policy smoothing (``target_noise``).
+
 The successor critic is trained as Alg. 1 lines 12-17: theta_1 (psi) and theta_2 (phi)
 take turns, each on its own minibatch, each step's gradient bounded in norm by
 ``grad_clip`` (the paper's "constrained update"); the actor follows Eq. (5).
 
-Which state phi sees (``phi_state``; see PAPER_NOTES.md):
+Which state phi sees (``phi_state``): Eq. (2) writes phi(s', g) with s' the next state, and
+the text also writes phi(s, g); the paper notes that with s' "we can not directly apply
+Eq.(2) online". Both readings are implemented:
 - ``current``: Q(s, g, a) = psi(s, a)^T phi(s, g), computable anywhere, like a bilinear
   value network; the bootstrap Q(s', g, a') uses phi(s', g).
 - ``next``: Q(s, g, a) = psi(s, a)^T phi(s', g), the paper's notation, computable only on
