@@ -265,45 +265,6 @@ def test_training_records_the_behaviour_goals(tmp_path, name, critic):
     assert any((r["bg_0"], r["bg_1"]) != (r["dg_0"], r["dg_1"]) for r in later)
 
 
-def fake_fig2_data(root, methods=("uvfa-her", "successor-esm"), seeds=3):
-    """progress.csv files whose epochs end at different env-step counts per seed."""
-    from esm_lite.train import COLUMNS
-    for m, method in enumerate(methods):
-        for seed in range(seeds):
-            folder = root / "fig2" / "point-medium" / method / f"seed{seed}"
-            folder.mkdir(parents=True)
-            steps = np.cumsum(np.full(6, 1000 + 100 * seed))
-            with open(folder / "progress.csv", "w", newline="") as fh:
-                writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-                writer.writeheader()
-                for i, s in enumerate(steps):
-                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
-                                     "test_success": float(i >= 3 - m), "behavior_success": 0.5})
-
-
-def test_curves_are_read_on_one_step_grid(tmp_path):
-    from esm_lite.figures import curves_on_step_grid, steps_to
-    fake_fig2_data(tmp_path)
-    curves = curves_on_step_grid(tmp_path / "fig2" / "point-medium", points=11)
-    steps_her, values_her, n = curves["uvfa-her"]
-    assert n == 3 and values_her.shape == (3, 11)
-    np.testing.assert_array_equal(steps_her, curves["successor-esm"][0])
-    assert steps_her[0] == 1200 and steps_her[-1] == 6000  # latest first evaluation, earliest last one
-    # seed 2 evaluates at 1200, 2400, ...: its success (from epoch 4, 4800 steps) is not seen before 4800
-    assert values_her[2, steps_her < 4800].max() == 0.0 and values_her[2, -1] == 1.0
-    assert steps_to(*curves["successor-esm"][:2], 0.5) < steps_to(*curves["uvfa-her"][:2], 0.5)
-
-
-@pytest.mark.parametrize("name", ["fig2", "fig4"])
-def test_fig2_and_fig4_are_drawn_from_data(tmp_path, name):
-    from esm_lite.cli import main
-    fake_fig2_data(tmp_path)
-    out = tmp_path / f"{name}.png"
-    assert main(["figure", name, "--task", "point-medium", "--data", str(tmp_path), "--out", str(out)]) == 0
-    assert out.stat().st_size > 0
-    assert main(["figure", name, "--task", "point-large", "--data", str(tmp_path), "--out", str(out)]) == 2
-
-
 @pytest.mark.parametrize("name, critic", [("omega", "uvfa"), ("esm", "successor")])
 def test_resumed_selector_run_equals_uninterrupted(tmp_path, interrupted_run, name, critic):
     from esm_lite.train import read_progress

@@ -1,8 +1,6 @@
 """The goal-reaching successor critic (Eq. (2), (3), (5)), its alternating constrained update,
 the notebook-02 helpers and the Fig. 3 figure."""
 import copy
-import csv
-import time
 
 import numpy as np
 import pytest
@@ -11,9 +9,8 @@ import torch
 from esm_lite import successor
 from esm_lite.agent import DDPG, SuccessorCritic
 from esm_lite.config import TrainConfig
-from esm_lite.figures import fig3
 from esm_lite.tasks import get_task
-from esm_lite.train import COLUMNS, read_progress, train
+from esm_lite.train import read_progress, train
 
 OBS, GOAL, ACT, B = 10, 3, 4, 32
 TINY = dict(steps=300, cycles_per_epoch=1, updates_per_cycle=5, batch_size=32, hidden=16, layers=1)
@@ -151,31 +148,6 @@ def test_load_run_and_goal_grid_refuse_bad_input(tmp_path):
         successor.load_run(tmp_path)
     with pytest.raises(ValueError, match="n >= 2"):
         successor.goal_grid([0.0, 0.0, 0.0], 0.1, 1)
-
-
-def write_runs(root, task, critic, seeds, steps):
-    for seed in range(seeds):
-        folder = root / "fig3" / task / critic / f"seed{seed}"
-        folder.mkdir(parents=True)
-        with open(folder / "progress.csv", "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-            writer.writeheader()
-            for i, s in enumerate(steps, 1):
-                writer.writerow({c: 0.1 * seed for c in COLUMNS} | {"epoch": i, "env_steps": s})
-
-
-def test_fig3_draws_seeds_and_budget_from_data(tmp_path):
-    for task in ("fetch-push", "fetch-pick-place"):
-        for critic in ("uvfa-her", "successor-her"):
-            write_runs(tmp_path, task, critic, 3, [1000, 2000, 3000])
-    start = time.perf_counter()
-    fig = fig3(data=tmp_path)
-    assert time.perf_counter() - start < 10
-    text = " ".join([ax.get_title() for ax in fig.axes] + [t.get_text() for ax in fig.axes
-                                                             for t in ax.get_legend().get_texts()])
-    assert "3 seeds" in text and "3,000" in text
-    with pytest.raises(FileNotFoundError, match="no Fig. 3 runs"):
-        fig3(data=tmp_path / "empty")
 
 
 def test_effective_rank_counts_directions():

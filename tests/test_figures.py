@@ -1,0 +1,125 @@
+"""Figures drawn from stored runs (esm_lite.figures, esm_lite.methods): curves on one step
+grid, every figure from data, the method registry, behaviour-goal statistics."""
+import csv
+import json
+import time
+
+import numpy as np
+import pytest
+
+from esm_lite.figures import fig3
+from esm_lite.methods import method, style
+from esm_lite.runs import COLUMNS
+
+
+def fake_fig2_data(root, methods=("uvfa-her", "successor-esm"), seeds=3):
+    """progress.csv files whose epochs end at different env-step counts per seed."""
+    for m, name in enumerate(methods):
+        for seed in range(seeds):
+            folder = root / "fig2" / "point-medium" / name / f"seed{seed}"
+            folder.mkdir(parents=True)
+            steps = np.cumsum(np.full(6, 1000 + 100 * seed))
+            with open(folder / "progress.csv", "w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+                writer.writeheader()
+                for i, s in enumerate(steps):
+                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
+                                     "test_success": float(i >= 3 - m), "behavior_success": 0.5})
+
+
+def test_curves_are_read_on_one_step_grid(tmp_path):
+    from esm_lite.figures import curves_on_step_grid, steps_to
+    fake_fig2_data(tmp_path)
+    curves = curves_on_step_grid(tmp_path / "fig2" / "point-medium", points=11)
+    steps_her, values_her, n = curves["uvfa-her"]
+    assert n == 3 and values_her.shape == (3, 11)
+    np.testing.assert_array_equal(steps_her, curves["successor-esm"][0])
+    assert steps_her[0] == 1200 and steps_her[-1] == 6000  # latest first evaluation, earliest last one
+    # seed 2 evaluates at 1200, 2400, ...: its success (from epoch 4, 4800 steps) is not seen before 4800
+    assert values_her[2, steps_her < 4800].max() == 0.0 and values_her[2, -1] == 1.0
+    assert steps_to(*curves["successor-esm"][:2], 0.5) < steps_to(*curves["uvfa-her"][:2], 0.5)
+
+
+@pytest.mark.parametrize("name", ["fig2", "fig4"])
+def test_fig2_and_fig4_are_drawn_from_data(tmp_path, name):
+    from esm_lite.cli import main
+    fake_fig2_data(tmp_path)
+    out = tmp_path / f"{name}.png"
+    assert main(["figure", name, "--task", "point-medium", "--data", str(tmp_path), "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
+    assert main(["figure", name, "--task", "point-large", "--data", str(tmp_path), "--out", str(out)]) == 2
+
+
+def write_runs(root, task, critic, seeds, steps):
+    for seed in range(seeds):
+        folder = root / "fig3" / task / critic / f"seed{seed}"
+        folder.mkdir(parents=True)
+        with open(folder / "progress.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer.writeheader()
+            for i, s in enumerate(steps, 1):
+                writer.writerow({c: 0.1 * seed for c in COLUMNS} | {"epoch": i, "env_steps": s})
+
+
+def test_fig3_draws_seeds_and_budget_from_data(tmp_path):
+    for task in ("fetch-push", "fetch-pick-place"):
+        for critic in ("uvfa-her", "successor-her"):
+            write_runs(tmp_path, task, critic, 3, [1000, 2000, 3000])
+    start = time.perf_counter()
+    fig = fig3(data=tmp_path)
+    assert time.perf_counter() - start < 10
+    text = " ".join([ax.get_title() for ax in fig.axes] + [t.get_text() for ax in fig.axes
+                                                             for t in ax.get_legend().get_texts()])
+    assert "3 seeds" in text and "3,000" in text
+    with pytest.raises(FileNotFoundError, match="no Fig. 3 runs"):
+        fig3(data=tmp_path / "empty")
+
+
+def test_the_registry_colours_by_selector_and_styles_by_critic():
+    assert style("uvfa-her")["color"] == style("successor-her")["color"] == style("her")["color"]
+    assert style("uvfa-her")["linestyle"] == "-" and style("successor-her")["linestyle"] == "--"
+    assert len({style(m)["color"] for m in ("her", "achieved", "omega", "esm", "esm-relative")}) == 5
+    assert method("successor-esm_k=8").variant == "k=8" and "k=8" in style("successor-esm_k=8")["label"]
+    assert method("not-a-method") is None and style("not-a-method")["label"] == "not-a-method"
+    assert "variant" in style("successor-esm-relative")["label"]
+
+
+def test_behaviour_goal_stats_reads_rollouts(tmp_path):
+    from esm_lite.figures import behaviour_goal_stats
+    from esm_lite.tasks import get_task
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"settings": {"selector_warmup": 2}}))
+    start = get_task("point-umaze").cell_xy("r")
+    with open(run / "rollouts.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=["episode", "epoch", "length", "reached", "bg_0", "bg_1", "dg_0", "dg_1"])
+        writer.writeheader()
+        for i in range(8):  # 2 warm-up rollouts, then 6: three pairs at distance 0, 1, 2 from the start
+            d = 0.0 if i < 2 else float((i - 2) // 2)
+            writer.writerow({"episode": i, "epoch": 1, "length": 10 * (i + 1), "reached": int(d == 0),
+                             "bg_0": start[0] + d, "bg_1": start[1], "dg_0": 0, "dg_1": 0})
+    stats = behaviour_goal_stats(run, "point-umaze")
+    np.testing.assert_allclose(stats["distance"], [0.0, 1.0, 2.0])
+    np.testing.assert_allclose(stats["near_start"], [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(stats["length"], [35, 55, 75])
+    np.testing.assert_allclose(stats["reached"], [1.0, 0.0, 0.0])
+    assert behaviour_goal_stats(run, "point-umaze", parts=7) is None
+
+
+def test_maze_defaults_figure_is_drawn_from_data(tmp_path):
+    from esm_lite.figures import maze_defaults
+    for sub in ("", "before-stable-defaults/"):
+        for variant in ("uvfa-her", "successor-her"):
+            for seed in range(2):
+                folder = tmp_path / "benchmarks" / "point-umaze" / f"{sub}{variant}" / f"seed{seed}"
+                folder.mkdir(parents=True)
+                with open(folder / "progress.csv", "w", newline="") as fh:
+                    writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+                    writer.writeheader()
+                    for i, s in enumerate(range(1000, 50_000, 3000)):
+                        writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
+                                         "test_success": float(s > 20_000)})
+    fig = maze_defaults(data=tmp_path)
+    assert len(fig.axes) == 2 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
+    with pytest.raises(FileNotFoundError, match="no runs under"):
+        maze_defaults(data=tmp_path / "empty")
