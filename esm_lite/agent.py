@@ -119,6 +119,18 @@ class SuccessorCritic(nn.Module):
         return (self.psi(obs, action) * self.phi(phi_obs, goal)).sum(-1)
 
 
+def resolve_device(device: str) -> str:
+    """``auto``: cuda where torch sees a GPU, else cpu; ``cuda`` where there is none is an error."""
+    if device not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"--device must be auto, cpu or cuda, got {device!r}")
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: torch sees no CUDA GPU here (no GPU, or a CPU build of torch); "
+                         "use --device cpu or --device auto")
+    return device
+
+
 class DDPG:
     """Actor, critic, their targets, optimisers and the observation/goal normalisers."""
 
@@ -127,6 +139,7 @@ class DDPG:
         action_l2, noise_eps, random_eps are read from it)."""
         s = self.settings = settings
         self.act_dim, self.max_action = act_dim, max_action
+        self.device = torch.device(resolve_device(getattr(s, "device", "cpu")))
         self.obs_norm, self.goal_norm = Normalizer(obs_dim), Normalizer(goal_dim)
         self.actor = Actor(obs_dim, goal_dim, act_dim, s.hidden, s.layers, max_action)
         self.critic = self.make_critic(obs_dim, goal_dim, act_dim)
@@ -141,6 +154,9 @@ class DDPG:
             self.critic2_target.load_state_dict(self.critic2.state_dict())
             critics.append(self.critic2)
         self.critics = critics
+        for net in [self.actor, self.actor_target, self.critic_target, *critics,
+                    *([self.critic2_target] if s.twin_q else [])]:
+            net.to(self.device)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=s.actor_lr)
         if self.successor:  # one optimiser per block, so each step moves only its block
             self.psi_opt = torch.optim.Adam(self.block_parameters("psi"), lr=s.critic_lr)
@@ -171,14 +187,17 @@ class DDPG:
     # ----- acting -----------------------------------------------------------------
     def inputs(self, obs, goal):
         """Normalised torch tensors of observations and goals."""
-        return (torch.as_tensor(self.obs_norm.normalize(obs)),
-                torch.as_tensor(self.goal_norm.normalize(goal)))
+        return self.tensor(self.obs_norm.normalize(obs)), self.tensor(self.goal_norm.normalize(goal))
+
+    def tensor(self, x) -> torch.Tensor:
+        """``x`` as a float32 tensor on the agent's device."""
+        return torch.as_tensor(x, dtype=torch.float32, device=self.device)
 
     def act(self, obs, goal, rng: np.random.Generator | None = None) -> np.ndarray:
         """pi(s, g) for a batch; with ``rng``, the exploration of Table II: Gaussian noise,
         and with probability ``random_eps`` a uniformly random action instead."""
         with torch.no_grad():
-            action = self.actor(*self.inputs(obs, goal)).numpy()
+            action = self.actor(*self.inputs(obs, goal)).cpu().numpy()
         if rng is None:
             return action
         s, m = self.settings, self.max_action
@@ -192,9 +211,9 @@ class DDPG:
         ``phi_obs`` is the state phi sees (default: ``obs``, the current-state reading)."""
         with torch.no_grad():
             o, g = self.inputs(obs, goal)
-            a = self.actor(o, g) if action is None else torch.as_tensor(action, dtype=torch.float32)
-            o_phi = o if phi_obs is None else torch.as_tensor(self.obs_norm.normalize(phi_obs))
-            return self.critic(o, g, a, o_phi).numpy()
+            a = self.actor(o, g) if action is None else self.tensor(action)
+            o_phi = o if phi_obs is None else self.tensor(self.obs_norm.normalize(phi_obs))
+            return self.critic(o, g, a, o_phi).cpu().numpy()
 
     # ----- learning ---------------------------------------------------------------
     def phi_inputs(self, batch: dict) -> tuple:
@@ -203,7 +222,7 @@ class DDPG:
             keys = ("next_obs", "next2_obs")
         else:
             keys = ("obs", "next_obs")
-        return tuple(torch.as_tensor(self.obs_norm.normalize(batch[k])) for k in keys)
+        return tuple(self.tensor(self.obs_norm.normalize(batch[k])) for k in keys)
 
     @property
     def max_return(self) -> float:
@@ -231,14 +250,14 @@ class DDPG:
             q_next = self.critic_target(o2, g, a2, phi_next)
             if self.settings.twin_q:
                 q_next = torch.minimum(q_next, self.critic2_target(o2, g, a2, phi_next))
-            r = torch.as_tensor(batch["reward"])
+            r = self.tensor(batch["reward"])
             alive = 1.0 - r if self.settings.terminal_on_success else torch.ones_like(r)
             return (r + self.settings.gamma * alive * q_next).clamp(0.0, self.max_return)
 
     def critic_loss(self, batch: dict) -> torch.Tensor:
         """Squared TD error of Eq. (3) (with ``twin_q``, the mean over both critics)."""
         o, g = self.inputs(batch["obs"], batch["goal"])
-        a, phi_obs, y = torch.as_tensor(batch["action"]), self.phi_inputs(batch)[0], self.td_target(batch)
+        a, phi_obs, y = self.tensor(batch["action"]), self.phi_inputs(batch)[0], self.td_target(batch)
         return sum(((c(o, g, a, phi_obs) - y) ** 2).mean() for c in self.critics) / len(self.critics)
 
     def actor_loss(self, batch: dict) -> torch.Tensor:

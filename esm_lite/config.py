@@ -57,6 +57,7 @@ class TrainConfig:
     n_g: int = _f(256, "ESM/OMEGA: achieved goals sampled as candidates (Alg. 2 line 7)", low=1)
     selector_warmup: int = _f(10, "episodes in the buffer before a selector leaves the desired goals (Alg. 3 line 4)", low=0)
     n_test_episodes: int = _f(10, "deterministic evaluation episodes on desired goals after each epoch", low=10)
+    device: str = _f("auto", "where the networks run: auto (a CUDA GPU where torch sees one, else the CPU), cpu or cuda", choices=("auto", "cpu", "cuda"))
     torch_threads: int = _f(1, "torch CPU threads (results are reproducible for a fixed value)", low=1)
 
     @classmethod

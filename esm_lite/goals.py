@@ -118,14 +118,14 @@ def successor_matching(buffer, agent, rng, n: int, k: int, n_g: int, k_g: int, s
 def _psi(agent, obs, action) -> np.ndarray:
     """psi(s, a) of the successor critic for raw observations and actions, shape (B, d)."""
     with torch.no_grad():
-        o = torch.as_tensor(agent.obs_norm.normalize(obs))
-        return agent.critic.psi(o, torch.as_tensor(action, dtype=torch.float32)).numpy()
+        o = agent.tensor(agent.obs_norm.normalize(obs))
+        return agent.critic.psi(o, agent.tensor(action)).cpu().numpy()
 
 
 def _phi(agent, obs, goal) -> np.ndarray:
     """phi(s, g) of the successor critic for raw observations and goals, shape (B, d)."""
     with torch.no_grad():
-        return agent.critic.phi(*agent.inputs(obs, goal)).numpy()
+        return agent.critic.phi(*agent.inputs(obs, goal)).cpu().numpy()
 
 
 class ESMSelector(WarmupSelector):

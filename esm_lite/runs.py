@@ -21,8 +21,9 @@ from pathlib import Path
 
 from .config import TrainConfig
 
-# settings a continued run may change: the budget, and when evaluations happen (training is the same)
-RESUMABLE_CHANGES = ("steps", "eval_every", "cycles_per_epoch")
+# settings a continued run may change: the budget, when evaluations happen, and where the
+# networks live (the training is the same)
+RESUMABLE_CHANGES = ("steps", "eval_every", "cycles_per_epoch", "device")
 COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavior_success",
            "critic_loss", "actor_loss", "wall_s"]
 
@@ -161,7 +162,7 @@ class Run:
             return None
         import torch
 
-        return torch.load(self.checkpoint_path, weights_only=False)
+        return torch.load(self.checkpoint_path, weights_only=False, map_location="cpu")
 
 
 def _atomic_write_text(path: Path, text: str) -> None:

@@ -40,9 +40,9 @@ def bootstrap_target(agent, batch: dict, phi_state: str) -> torch.Tensor:
     x_key = "next_obs" if phi_state == "current" else "next2_obs"
     with torch.no_grad():
         o2, g = agent.inputs(batch["next_obs"], batch["goal"])
-        x = torch.as_tensor(agent.obs_norm.normalize(batch[x_key]))
+        x = agent.tensor(agent.obs_norm.normalize(batch[x_key]))
         q_next = successor_q(agent.critic_target, o2, g, agent.actor_target(o2, g), x)
-        r = torch.as_tensor(batch["reward"])
+        r = agent.tensor(batch["reward"])
         return (r + agent.settings.gamma * (1.0 - r) * q_next).clamp(0.0, 1.0)
 
 
@@ -67,8 +67,8 @@ def load_run(run_dir: str | Path):
 def psi_similarity(agent, batch: dict) -> np.ndarray:
     """F_ij = cosine(psi(s_i, a_i), psi(s_j, a_j)) over the batch's transitions, (B, B) (Sec. IV-B)."""
     with torch.no_grad():
-        o = torch.as_tensor(agent.obs_norm.normalize(batch["obs"]))
-        psi = agent.critic.psi(o, torch.as_tensor(batch["action"])).numpy()
+        o = agent.tensor(agent.obs_norm.normalize(batch["obs"]))
+        psi = agent.critic.psi(o, agent.tensor(batch["action"])).cpu().numpy()
     return similarity_matrix(psi)
 
 
@@ -88,8 +88,8 @@ def psi_spread(agent, buffer, n: int = 256, rng: np.random.Generator | None = No
     rng = rng or np.random.default_rng(0)
     ep, t = buffer.sample_transitions(n, rng)
     with torch.no_grad():
-        o = torch.as_tensor(agent.obs_norm.normalize(buffer.obs[ep, t]))
-        psi = agent.critic.psi(o, torch.as_tensor(buffer.actions[ep, t])).numpy()
+        o = agent.tensor(agent.obs_norm.normalize(buffer.obs[ep, t]))
+        psi = agent.critic.psi(o, agent.tensor(buffer.actions[ep, t])).cpu().numpy()
     unit = psi / np.linalg.norm(psi, axis=1, keepdims=True)
     F = unit @ unit.T
     off = F[~np.eye(n, dtype=bool)]
@@ -112,4 +112,4 @@ def phi_over_goals(agent, obs, goals) -> np.ndarray:
     goals = np.asarray(goals, dtype=np.float32)
     obs = np.repeat(np.asarray(obs, dtype=np.float32)[None], len(goals), axis=0)
     with torch.no_grad():
-        return agent.critic.phi(*agent.inputs(obs, goals)).numpy()
+        return agent.critic.phi(*agent.inputs(obs, goals)).cpu().numpy()

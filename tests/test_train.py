@@ -224,3 +224,21 @@ def test_eval_every_spaces_evaluations_and_leaves_training_unchanged(tmp_path):
             return [{k: v for k, v in r.items() if k != "epoch"} for r in csv.DictReader(fh)]
     assert training(spaced) == training(by_cycles)
     assert rows[-1]["updates"] == read_progress(by_cycles.progress_path)[-1]["updates"]
+
+
+def test_device_auto_is_the_cpu_here_and_cuda_is_refused_without_a_gpu(tmp_path):
+    import torch
+
+    from esm_lite.agent import resolve_device
+    assert resolve_device("cpu") == "cpu"
+    assert resolve_device("auto") == ("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(ValueError, match="--device must be auto, cpu or cuda"):
+        resolve_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="torch sees no CUDA GPU"):
+            train(tiny_config(device="cuda"), tmp_path / "gpu", progress_bar=False)
+        assert not (tmp_path / "gpu" / "config.json").exists()  # refused before any work
+    a = train(tiny_config(device="cpu"), tmp_path / "cpu", progress_bar=False)
+    b = train(tiny_config(device="auto"), tmp_path / "auto", progress_bar=False)
+    if not torch.cuda.is_available():
+        assert rows_without_wall_clock(a.progress_path) == rows_without_wall_clock(b.progress_path)
