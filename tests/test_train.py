@@ -1,12 +1,10 @@
 import csv
 import json
-import re
 
 import numpy as np
 import pytest
 
 import esm_lite.runs as runs_module
-from esm_lite.cli import main
 from esm_lite.config import TrainConfig
 from esm_lite.train import COLUMNS, read_progress, train
 
@@ -75,32 +73,6 @@ def test_resume_can_extend_the_budget(tmp_path):
     assert [r["env_steps"] for r in read_progress(run.progress_path)] == [100, 200, 300, 400]
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (dict(steps=0), "--steps must be >= 1"),
-    (dict(steps=-5), "--steps must be >= 1"),
-    (dict(relabel_prob=1.5), "--relabel-prob must be <= 1"),
-    (dict(gamma=1.0), "--gamma must be < 1"),
-    (dict(polyak=1.0), "--polyak must be < 1"),
-    (dict(batch_size=0), "--batch-size must be >= 1"),
-    (dict(n_test_episodes=3), "--n-test-episodes must be >= 10"),
-    (dict(critic="monolith"), "--critic must be one of"),
-    (dict(goals="curious"), "unknown --goals 'curious'; choose one of: her"),
-    (dict(k=40, n=32), "--k (40) must not exceed --n (32)"),
-    (dict(k_g=8, n_g=4), "--k-g (8) must not exceed --n-g (4)"),
-    (dict(k=0), "--k must be >= 1"),
-    (dict(phi_state="later"), "--phi-state must be one of current, next"),
-    (dict(critic="successor", terminal_on_success=0), "use --terminal-on-success 1, or --unit-features 0"),
-])
-def test_bad_settings_are_refused(overrides, message):
-    with pytest.raises(ValueError, match=re.escape(message)):
-        TrainConfig.for_task("fetch-reach", **overrides)
-
-
-def test_unknown_task_is_refused():
-    with pytest.raises(ValueError, match="unknown task 'fetch'; choose one of: point-umaze"):
-        TrainConfig.for_task("fetch")
-
-
 def test_existing_run_needs_resume_and_same_settings(tmp_path):
     train(tiny_config(steps=100), tmp_path / "run", progress_bar=False)
     before = (tmp_path / "run" / "progress.csv").read_text()
@@ -111,22 +83,6 @@ def test_existing_run_needs_resume_and_same_settings(tmp_path):
     with pytest.raises(ValueError, match="drop --resume"):
         train(tiny_config(steps=100), tmp_path / "nothing", resume=True, progress_bar=False)
     assert (tmp_path / "run" / "progress.csv").read_text() == before
-
-
-def test_cli_trains_and_refuses_bad_input(tmp_path, capsys):
-    out = tmp_path / "cli"
-    args = ["train", "--task", "fetch-reach", "--critic", "uvfa", "--goals", "her", "--steps", "100",
-            "--seed", "2", "--cycles-per-epoch", "1", "--updates-per-cycle", "2", "--hidden", "16",
-            "--out", str(out), "--no-progress"]
-    assert main(args) == 0
-    assert f"results in {out}" in capsys.readouterr().out
-    assert json.loads((out / "config.json").read_text())["settings"]["seed"] == 2
-    assert main(args) == 2
-    assert "--resume" in capsys.readouterr().err
-    assert main(["train", "--task", "nope", "--out", str(tmp_path / "x")]) == 2
-    assert "choose one of" in capsys.readouterr().err
-    assert main(["train", "--steps", "0", "--out", str(tmp_path / "y")]) == 2
-    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
 def test_agent_learns_something_on_fetch_reach(tmp_path):

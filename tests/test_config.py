@@ -1,0 +1,41 @@
+"""TrainConfig: every impossible setting refused with a message naming it and its range."""
+import re
+
+import pytest
+
+from esm_lite.config import TrainConfig
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (dict(steps=0), "--steps must be >= 1"),
+    (dict(steps=-5), "--steps must be >= 1"),
+    (dict(relabel_prob=1.5), "--relabel-prob must be <= 1"),
+    (dict(gamma=1.0), "--gamma must be < 1"),
+    (dict(polyak=1.0), "--polyak must be < 1"),
+    (dict(batch_size=0), "--batch-size must be >= 1"),
+    (dict(n_test_episodes=3), "--n-test-episodes must be >= 10"),
+    (dict(critic="monolith"), "--critic must be one of"),
+    (dict(goals="curious"), "unknown --goals 'curious'; choose one of: her"),
+    (dict(k=40, n=32), "--k (40) must not exceed --n (32)"),
+    (dict(k_g=8, n_g=4), "--k-g (8) must not exceed --n-g (4)"),
+    (dict(k=0), "--k must be >= 1"),
+    (dict(phi_state="later"), "--phi-state must be one of current, next"),
+    (dict(critic="successor", terminal_on_success=0), "use --terminal-on-success 1, or --unit-features 0"),
+])
+def test_bad_settings_are_refused(overrides, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        TrainConfig.for_task("fetch-reach", **overrides)
+
+
+def test_unknown_task_is_refused():
+    with pytest.raises(ValueError, match="unknown task 'fetch'; choose one of: point-umaze"):
+        TrainConfig.for_task("fetch")
+
+
+def test_task_defaults_apply_and_overrides_win():
+    maze = TrainConfig.for_task("point-umaze")
+    assert maze.twin_q == 1 and maze.gamma == 0.99 and maze.updates_per_step == 0.5  # the maze defaults
+    assert TrainConfig.for_task("fetch-reach").twin_q == 0
+    assert TrainConfig.for_task("point-umaze", gamma=0.98, twin_q=None).gamma == 0.98  # None: not given
+    with pytest.raises(ValueError, match="unknown settings \\['gama'\\]"):
+        TrainConfig.for_task("point-umaze", gama=0.9)
