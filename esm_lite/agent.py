@@ -24,6 +24,10 @@ the text also writes phi(s, g); the paper notes that with s' "we can not directl
 Eq.(2) online". Both readings are implemented:
 - ``current``: Q(s, g, a) = psi(s, a)^T phi(s, g), computable anywhere, like a bilinear
   value network; the bootstrap Q(s', g, a') uses phi(s', g).
+- ``goal`` (this repository's variant, not the paper's): Q(s, g, a) = psi(s, a)^T phi(g), the
+  successor-feature form in which all that depends on the state and action is in psi, so
+  psi cannot collapse onto one direction while phi carries the state (as measured with
+  ``current`` on the mazes: data/RESULTS.md).
 - ``next``: Q(s, g, a) = psi(s, a)^T phi(s', g), the paper's notation, computable only on
   stored transitions (s, a, s'); the bootstrap Q(s', g, a') needs the state after s', and
   uses the *stored* one, s'' (s' itself at the end of an episode). That s'' follows the
@@ -97,11 +101,11 @@ class SuccessorCritic(nn.Module):
     """
 
     def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, dim, max_action=1.0,
-                 unit_features=True, layer_norm=False):
+                 unit_features=True, layer_norm=False, phi_sees_state=True):
         super().__init__()
         self.psi_net = mlp(obs_dim + act_dim, dim, hidden, layers, layer_norm)
-        self.phi_net = mlp(obs_dim + goal_dim, dim, hidden, layers, layer_norm)
-        self.max_action, self.unit_features = max_action, unit_features
+        self.phi_net = mlp((obs_dim if phi_sees_state else 0) + goal_dim, dim, hidden, layers, layer_norm)
+        self.max_action, self.unit_features, self.phi_sees_state = max_action, unit_features, phi_sees_state
 
     def _head(self, x):
         return nn.functional.normalize(x, dim=-1) if self.unit_features else x
@@ -111,8 +115,8 @@ class SuccessorCritic(nn.Module):
         return self._head(self.psi_net(torch.cat([obs, action / self.max_action], dim=-1)))
 
     def phi(self, obs, goal):
-        """The goal-reaching feature phi(s, g), shape (B, d)."""
-        return self._head(self.phi_net(torch.cat([obs, goal], dim=-1)))
+        """The goal-reaching feature phi(s, g), shape (B, d); phi(g) when it sees no state."""
+        return self._head(self.phi_net(torch.cat([obs, goal], dim=-1) if self.phi_sees_state else goal))
 
     def forward(self, obs, goal, action, phi_obs):
         """Q(s, g, a) = psi(s, a)^T phi(phi_obs, g), shape (B,)."""
@@ -172,7 +176,8 @@ class DDPG:
         s = self.settings
         if s.critic == "successor":
             return SuccessorCritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, s.successor_dim,
-                                   self.max_action, bool(s.unit_features), bool(s.layer_norm))
+                                   self.max_action, bool(s.unit_features), bool(s.layer_norm),
+                                   phi_sees_state=s.phi_state != "goal")
         return UVFACritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, self.max_action, bool(s.layer_norm))
 
     @property

@@ -48,7 +48,7 @@ class TrainConfig:
     twin_q: int = _f(0, "1: TD3's clipped double Q: two critics, the TD target takes the smaller target Q; the actor follows the first", choices=(0, 1))
     target_noise: float = _f(0.0, "std of TD3's target policy smoothing noise on pi'(s') in the TD target, as a fraction of the action range (0: none, as DDPG)", low=0.0)
     successor_dim: int = _f(64, "d, the output size of psi and phi in the successor critic (Eq. (2))", low=1)
-    phi_state: str = _f("current", "which state phi sees in the successor critic: current, or next (the paper's notation); see agent.py", choices=("current", "next"))
+    phi_state: str = _f("current", "which state phi sees in the successor critic: current, next (the paper's notation), or goal (none: phi(g), this repository's variant); see agent.py", choices=("current", "next", "goal"))
     unit_features: int = _f(1, "1: psi and phi on the unit sphere, Q a cosine (stable); 0: the raw inner product (diverged here)", choices=(0, 1))
     grad_clip: float = _f(1.0, "norm bound of each successor block's one-step gradient (the constrained update, Sec. V-B)", low=0.0, low_open=True)
     n: int = _f(128, "ESM: transitions sampled for the similarity matrix F (Alg. 2 line 1; Table I scope 32-256)", low=1)

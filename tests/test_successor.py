@@ -124,7 +124,7 @@ def test_bootstrap_reference_matches_the_agent(phi_state):
         successor.bootstrap_target(agent, batch, "later")
 
 
-@pytest.mark.parametrize("phi_state", ["current", "next"])
+@pytest.mark.parametrize("phi_state", ["current", "next", "goal"])
 def test_both_phi_readings_run_end_to_end(tmp_path, phi_state):
     config = TrainConfig.for_task("fetch-reach", critic="successor", phi_state=phi_state, **TINY)
     run = train(config, tmp_path / phi_state, progress_bar=False)
@@ -157,3 +157,12 @@ def test_effective_rank_counts_directions():
     assert effective_rank(one_direction) == pytest.approx(1.0, abs=1e-6)
     assert effective_rank(np.eye(8)) == pytest.approx(8.0)
     assert 1.0 < effective_rank(rng.normal(size=(50, 8))) <= 8.0
+
+
+def test_the_goal_reading_of_phi_ignores_the_state():
+    agent = make_agent(phi_state="goal")
+    batch = make_batch(0)
+    o, g = agent.inputs(batch["obs"], batch["goal"])
+    other = agent.tensor(np.random.default_rng(9).normal(size=batch["obs"].shape))
+    assert torch.equal(agent.critic.phi(o, g), agent.critic.phi(other, g))
+    assert agent.critic.phi_net[0].in_features == batch["goal"].shape[1]
