@@ -160,7 +160,7 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str):
     curves = curves_on_step_grid(folder, column)
     planned = fig2_budget(folder)
     def is_esm(m):
-        return method(m) is not None and method(m).critic == "successor" and method(m).goals == "esm"
+        return method(m) is not None and (method(m).critic, method(m).goals, method(m).variant) == ("successor", "esm", "")
     panels = [("the paper's comparison: baselines on UVFA, ESM on the successor critic",
                [m for m in curves if m.startswith("uvfa-") or is_esm(m)]),
               ("on the successor critic (with this repository's ESM variant)",
