@@ -6,6 +6,7 @@
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
     python benchmarks/fig2.py collapse                  # where ESM's behaviour goals lie, per seed
     python benchmarks/fig2.py psi                       # how much psi varies at the end of each ESM run
+    python benchmarks/fig2.py greedy                    # which mazes a push straight at the goal solves
 
 Runs go to data/fig2/TASK/CRITIC-GOALS/seedK/ with the task's training defaults
 (esm_lite.tasks) and differ only in --goals and --critic: the baselines on the UVFA critic
@@ -206,10 +207,29 @@ def psi(task: str, methods=("successor-esm",)) -> None:
                   f"{x['effective_rank']:9.2f}")
 
 
+def greedy(tasks=("point-umaze", "point-smaze", "point-medium", "point-large"), episodes: int = 10) -> None:
+    """How often a scripted controller that always pushes straight at the desired goal (full
+    force, no learning) reaches it, per maze: a maze it solves needs no exploration."""
+    for name in tasks:
+        t = get_task(name)
+        env, hits, steps = t.make_env(), 0, []
+        for seed in range(episodes):
+            obs, _ = env.reset(seed=seed)
+            for step in range(env.spec.max_episode_steps):
+                direction = obs["desired_goal"] - obs["achieved_goal"]
+                obs, *_ = env.step(np.clip(direction / np.linalg.norm(direction), -1, 1))
+                if t.success(obs["achieved_goal"][None], obs["desired_goal"][None])[0]:
+                    hits, steps = hits + 1, steps + [step + 1]
+                    break
+        env.close()
+        print(f"{name:13s} push straight at the goal: reached in {hits}/{episodes} resets"
+              + (f" (median {np.median(steps):.0f} steps)" if steps else ""))
+
+
 def main(argv=None) -> int:
     global DATA
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("estimate", "run", "report", "collapse", "psi"))
+    parser.add_argument("command", choices=("estimate", "run", "report", "collapse", "psi", "greedy"))
     parser.add_argument("--task", default="point-medium")
     parser.add_argument("--steps", type=int, default=20_000, help="budget of environment steps per run")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -227,6 +247,8 @@ def main(argv=None) -> int:
     elif args.command == "run":
         run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers)
         report(args.task)
+    elif args.command == "greedy":
+        greedy()
     elif args.command == "psi":
         psi(args.task, args.methods or ("successor-esm",))
     elif args.command == "collapse":
