@@ -65,7 +65,9 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None) -
     ax.set_xlim(left=0)
     ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)  # below: covers no curve
+    longest = max((len(t) for t in ax.get_legend_handles_labels()[1]), default=0)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1 if longest > 34 else 2,
+              fontsize=8)  # below: covers no curve
 
 
 def budget(curves: dict) -> int:

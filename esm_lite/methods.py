@@ -43,7 +43,7 @@ class Method:
         text = SELECTORS[self.goals][0]
         if self.critic is not None:
             text += f" ({CRITICS[self.critic][0]})"
-        return text + (f" [{self.variant.replace('_', ', ')}]" if self.variant else "")
+        return text + (f" [{self.variant}]" if self.variant else "")
 
     @property
     def color(self) -> str:
@@ -51,6 +51,9 @@ class Method:
 
     @property
     def linestyle(self) -> str:
+        """The critic's line style; dotted for a run with settings of its own (a variant)."""
+        if self.variant:
+            return ":"
         return "-" if self.critic is None else CRITICS[self.critic][1]
 
 
