@@ -138,7 +138,8 @@ def _fetch(env_id: str, description: str, **train_defaults) -> dict:
 # The maze defaults, chosen by sweeps on point-umaze with HER and the UVFA critic on tuning
 # seeds 100-102 (data/sweeps/point-umaze-tuning/, data/RESULTS.md), never on the seeds
 # that report them:
-# - gamma 0.99: paths of 100-300 steps; with 0.98 the return at the start is ~0.98^200.
+# - gamma 0.99: paths of 100-300 steps; with 0.98 the return at the start is ~0.98^200 (on its
+#   own no better than 0.98 on the tuning seeds; not compared again once twin_q was on).
 # - twin_q (TD3's clipped double Q): without it, policies fell back into pushing against the
 #   wall between start and goal, and test success jumped between 0 and 1.
 # - actor_lr 3e-4 and polyak 0.98: a slower actor and targets held what was learnt (with
