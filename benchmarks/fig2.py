@@ -3,6 +3,7 @@
     python benchmarks/fig2.py estimate                  # cost of the plan, from measured update times
     python benchmarks/fig2.py run --steps 20000         # train every missing run, resume incomplete ones
     python benchmarks/fig2.py run --steps 20000 --successor-baselines   # also HER/ACHIEVED/OMEGA on psi^T phi
+    python benchmarks/fig2.py run --steps 20000 --variants   # also this repository's esm-relative
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
     python benchmarks/fig2.py collapse                  # where ESM's behaviour goals lie, per seed
     python benchmarks/fig2.py psi                       # how much psi varies at the end of each ESM run
@@ -42,21 +43,25 @@ DATA = Path(__file__).resolve().parents[1] / "data" / "fig2"
 BASELINES = ("her", "achieved", "omega")
 
 
-def sweeps(task: str, steps: int, seeds, successor_baselines: bool, data: Path | None = None) -> list[Sweep]:
+def sweeps(task: str, steps: int, seeds, successor_baselines: bool, data: Path | None = None,
+           variants: bool = False) -> list[Sweep]:
     """The runs as sweep declarations: the baselines on UVFA (``--grid goals=her,achieved,omega``),
-    ESM on the successor critic, and with ``successor_baselines`` the baselines on it too."""
+    ESM on the successor critic, with ``variants`` this repository's esm-relative beside it,
+    and with ``successor_baselines`` the baselines on the successor critic too."""
     out, seeds = str((data or DATA) / task), tuple(seeds)
+    esm = ["esm", "esm-relative"] if variants else ["esm"]
     plan = [Sweep(out, dict(task=task, critic="uvfa", steps=steps), {"goals": list(BASELINES)}, seeds),
-            Sweep(out, dict(task=task, critic="successor", goals="esm", steps=steps), {}, seeds)]
+            Sweep(out, dict(task=task, critic="successor", steps=steps), {"goals": esm}, seeds)]
     if successor_baselines:
         plan.append(Sweep(out, dict(task=task, critic="successor", steps=steps), {"goals": list(BASELINES)}, seeds))
     return plan
 
 
-def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=None, workers=None) -> None:
+def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=None, workers=None,
+            variants: bool = False) -> None:
     """Train every missing run and continue every incomplete one, seed-major (every method
     for seed 0, then seed 1, ...); ``methods`` restricts the plan to those folder names."""
-    declared = sweeps(task, steps, seeds, successor_baselines)
+    declared = sweeps(task, steps, seeds, successor_baselines, variants=variants)
     for s in declared:
         print(s.command(), flush=True)
     jobs = sorted((j for s in declared for j in s.jobs()), key=lambda j: j.config.seed)
@@ -235,6 +240,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--successor-baselines", action="store_true",
                         help="also the baselines with the successor critic")
+    parser.add_argument("--variants", action="store_true",
+                        help="also this repository's esm-relative (Eq. (6) scored relative to the start)")
     parser.add_argument("--methods", nargs="+", default=None,
                         help="only these methods (folder names, e.g. her esm omega-successor)")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
@@ -245,7 +252,8 @@ def main(argv=None) -> int:
     if args.command == "estimate":
         estimate(args.task, args.steps, args.seeds, args.successor_baselines)
     elif args.command == "run":
-        run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers)
+        run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers,
+                args.variants)
         report(args.task)
     elif args.command == "greedy":
         greedy()

@@ -46,6 +46,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .matching import spread
 from .normalizer import Normalizer
 
 
@@ -328,3 +329,16 @@ class DDPG:
     def load_state_dict(self, state: dict) -> None:
         for k, v in state.items():
             getattr(self, k).load_state_dict(v)
+
+
+def psi_spread(agent: DDPG, buffer, n: int = 256, rng: np.random.Generator | None = None) -> dict:
+    """How much psi(s, a) of ``agent``'s successor critic varies over ``n`` transitions drawn
+    from ``buffer`` (default rng: seed 0, so the training stream is untouched):
+    ``matching.spread`` of their psi rows (percentiles of F, effective rank of Psi)."""
+    if not agent.successor:
+        raise ValueError("psi_spread needs the successor critic (--critic successor); the UVFA critic has no psi")
+    ep, t = buffer.sample_transitions(n, rng or np.random.default_rng(0))
+    with torch.no_grad():
+        o = agent.tensor(agent.obs_norm.normalize(buffer.obs[ep, t]))
+        psi = agent.critic.psi(o, agent.tensor(buffer.actions[ep, t])).cpu().numpy()
+    return spread(psi)

@@ -8,6 +8,8 @@ All functions are pure numpy functions of arrays, so a torch caller passes
 - ``select_diverse``     the greedy diverse subset U of k of the n rows (Alg. 2 line 6)
 - ``goal_scores``        Eq. (6) per candidate goal: sum_i psi_i^T phi(s'_i, g_j)
 - ``select_goals``       the top k_g candidate goals (Alg. 2 line 8)
+- ``effective_rank``     how many directions rows of psi use (1: all one way)
+- ``spread``             percentiles of the off-diagonal F and the effective rank of Psi
 """
 from __future__ import annotations
 
@@ -132,3 +134,24 @@ def select_goals(scores, k_g: int) -> np.ndarray:
         raise ValueError(f"scores must be a non-empty 1-D array of shape (n_g,), got shape {scores.shape}")
     k_g = _check_count(k_g, "k_g", scores.size, "n_g (the number of scored goals)")
     return np.argsort(-scores, kind="stable")[:k_g]
+
+
+def effective_rank(matrix) -> float:
+    """exp(entropy) of the normalised singular values of ``matrix`` (Roy and Vetterli 2007):
+    1 when every row points the same way, up to min(B, d) when the rows use every direction."""
+    singular = np.linalg.svd(_as_matrix(matrix, "matrix"), compute_uv=False)
+    p = singular / singular.sum()
+    p = p[p > 0]
+    return float(np.exp(-(p * np.log(p)).sum()))
+
+
+def spread(psi) -> dict:
+    """How much the rows of ``psi`` (n, d) vary, as Alg. 2 sees them: the 5th, 50th and 95th
+    percentiles of the off-diagonal F_ij = cos(psi_i, psi_j), and the effective rank of the
+    unit rows (near 1: psi points one way, and the diverse set U is close to arbitrary)."""
+    unit = normalize_rows(_as_matrix(psi, "psi"))
+    if len(unit) < 2:
+        raise ValueError(f"spread needs at least 2 rows of psi, got {len(unit)}")
+    F = unit @ unit.T
+    q05, q50, q95 = np.percentile(F[~np.eye(len(unit), dtype=bool)], [5, 50, 95])
+    return {"F_p05": float(q05), "F_p50": float(q50), "F_p95": float(q95), "effective_rank": effective_rank(unit)}

@@ -26,6 +26,7 @@ from .config import TrainConfig
 RESUMABLE_CHANGES = ("steps", "eval_every", "cycles_per_epoch", "device")
 COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavior_success",
            "critic_loss", "actor_loss", "wall_s"]
+SUCCESSOR_COLUMNS = ["psi_F_p50", "psi_rank"]  # successor runs only: median F and effective rank of Psi
 
 
 def invocation() -> str:
@@ -126,7 +127,8 @@ class Run:
     def write_progress(self, rows: list[dict]) -> None:
         tmp = self.progress_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            extra = [c for c in SUCCESSOR_COLUMNS if any(c in row for row in rows)]
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS + extra, restval="nan")
             writer.writeheader()
             writer.writerows(rows)
         os.replace(tmp, self.progress_path)

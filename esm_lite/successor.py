@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .agent import psi_spread  # noqa: F401 (re-exported for the notebooks)
 from .buffer import EpisodeBuffer
 from .config import TrainConfig
-from .matching import similarity_matrix
+from .matching import effective_rank, similarity_matrix  # noqa: F401
 from .tasks import get_task
 from .train import Run, make_agent
 
@@ -70,31 +71,6 @@ def psi_similarity(agent, batch: dict) -> np.ndarray:
         o = agent.tensor(agent.obs_norm.normalize(batch["obs"]))
         psi = agent.critic.psi(o, agent.tensor(batch["action"])).cpu().numpy()
     return similarity_matrix(psi)
-
-
-def effective_rank(matrix: np.ndarray) -> float:
-    """exp(entropy) of the normalised singular values of ``matrix`` (Roy and Vetterli 2007):
-    1 when every row points the same way, up to min(B, d) when the rows use every direction."""
-    singular = np.linalg.svd(np.asarray(matrix, dtype=float), compute_uv=False)
-    p = singular / singular.sum()
-    p = p[p > 0]
-    return float(np.exp(-(p * np.log(p)).sum()))
-
-
-def psi_spread(agent, buffer, n: int = 256, rng: np.random.Generator | None = None) -> dict:
-    """How much psi(s, a) varies over ``n`` transitions drawn from the buffer, as Alg. 2 sees
-    it: the 5th, 50th and 95th percentiles of the off-diagonal F_ij = cos(psi_i, psi_j), and
-    the effective rank of the matrix of unit psi rows (1: one direction, U arbitrary)."""
-    rng = rng or np.random.default_rng(0)
-    ep, t = buffer.sample_transitions(n, rng)
-    with torch.no_grad():
-        o = agent.tensor(agent.obs_norm.normalize(buffer.obs[ep, t]))
-        psi = agent.critic.psi(o, agent.tensor(buffer.actions[ep, t])).cpu().numpy()
-    unit = psi / np.linalg.norm(psi, axis=1, keepdims=True)
-    F = unit @ unit.T
-    off = F[~np.eye(n, dtype=bool)]
-    q05, q50, q95 = np.percentile(off, [5, 50, 95])
-    return {"F_p05": float(q05), "F_p50": float(q50), "F_p95": float(q95), "effective_rank": effective_rank(unit)}
 
 
 def goal_grid(center, half_width: float, n: int) -> np.ndarray:

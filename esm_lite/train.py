@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .agent import DDPG
+from .agent import DDPG, psi_spread
 from .buffer import EpisodeBuffer
 from .config import TrainConfig
 from .goals import make_selector
@@ -203,6 +203,9 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
                 "actor_loss": float(np.mean([l["actor_loss"] for l in losses])) if losses else float("nan"),
                 "wall_s": round(counters["wall_s"], 3),
             })
+            if agent.successor:  # how much psi varies over the buffer, as Alg. 2 will see it
+                x = psi_spread(agent, buffer, rng=np.random.default_rng([config.seed, counters["epoch"]]))
+                rows[-1].update(psi_F_p50=round(x["F_p50"], 4), psi_rank=round(x["effective_rank"], 3))
             run.save_checkpoint({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
                                  "selector": selector.state_dict(), "rng": rng.bit_generator.state,
                                  "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows})

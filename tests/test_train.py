@@ -38,6 +38,14 @@ def test_run_folder_holds_config_progress_and_checkpoint(tmp_path):
     assert run.checkpoint_path.exists()
 
 
+def test_successor_run_records_how_much_psi_varies(tmp_path):
+    run = train(tiny_config(critic="successor", successor_dim=8), tmp_path / "run", progress_bar=False)
+    with open(run.progress_path) as fh:
+        assert csv.DictReader(fh).fieldnames == COLUMNS + ["psi_F_p50", "psi_rank"]
+    rows = read_progress(run.progress_path)
+    assert all(-1 <= r["psi_F_p50"] <= 1 and 1 <= r["psi_rank"] <= 8 for r in rows)
+
+
 @pytest.mark.parametrize("task", ["fetch-reach", "point-umaze"])
 def test_same_seed_same_progress(tmp_path, task):
     kw = dict(steps=1200) if task == "point-umaze" else {}
