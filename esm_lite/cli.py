@@ -1,4 +1,4 @@
-"""Command line: ``python -m esm_lite train | sweep | report | figure``."""
+"""Command line: ``python -m esm_lite train | sweep | report | figure | notebooks``."""
 from __future__ import annotations
 
 import argparse
@@ -60,7 +60,29 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--task", default=None, help="the task, for figures drawn per task")
     fig.add_argument("--data", default=str(DATA), help="folder of stored runs (default: the repository's data/)")
     fig.add_argument("--out", default=None, help="PNG path (default: figures/NAME[-TASK].png)")
+    nbs = sub.add_parser("notebooks", help="build the student or the executed edition of the notebooks, "
+                         "or check that both are in step with notebooks/NN_*.ipynb")
+    nbs.add_argument("action", choices=("student", "executed", "check"),
+                     help="student: exercises as stubs (notebooks/student/); executed: run at teaching scale "
+                     "with outputs (notebooks/executed/, minutes); check: both editions in step with their sources")
+    nbs.add_argument("--only", nargs="+", default=None, help="only the notebooks whose names start so, e.g. 01 03")
     return parser
+
+
+def notebooks_command(args) -> int:
+    from . import editions
+
+    if args.action == "check":
+        problems = editions.out_of_step()
+        for p in problems:
+            print(f"out of step: {p}", file=sys.stderr)
+        if problems:
+            print("rebuild: python -m esm_lite notebooks student; python -m esm_lite notebooks executed", file=sys.stderr)
+            return 1
+        print("both editions are in step with notebooks/NN_*.ipynb")
+        return 0
+    editions.build(args.action, only=args.only)
+    return 0
 
 
 def draw_figure(args) -> int:
@@ -126,6 +148,8 @@ def main(argv=None) -> int:
         return sweep_command(args)
     if args.command == "report":
         return report_command(args)
+    if args.command == "notebooks":
+        return notebooks_command(args)
     if args.command == "train":
         settings = {f.name: getattr(args, f.name) for f in config_fields()}
         task = settings.pop("task") or TrainConfig.task

@@ -105,14 +105,22 @@ def successor_matching(buffer, agent, rng, n: int, k: int, n_g: int, k_g: int, s
     F = matching.similarity_matrix(psi)
     U = matching.select_diverse(F, k)
     candidates = buffer.sample_achieved_goals(n_g, rng)
-    phi_UG = _phi(agent, np.repeat(phi_obs[U], n_g, axis=0), np.tile(candidates, (len(U), 1)))
-    scores = matching.goal_scores(psi[U], phi_UG.reshape(len(U), n_g, -1))
+    scores = eq6_scores(agent, phi_obs[U], psi[U], candidates)
     if start_obs is not None:  # esm-relative (this repository's variant): minus |U| Q(s_0, g_j)
         q_start = np.mean([agent.q_value(np.repeat(s0[None], n_g, axis=0), candidates) for s0 in start_obs], axis=0)
         scores = scores - len(U) * q_start
     chosen = matching.select_goals(scores, k_g)
     return dict(ep=ep, t=t, psi=psi, F=F, U=U, candidates=candidates, scores=scores, chosen=chosen,
                 goals=candidates[chosen])
+
+
+def eq6_scores(agent, phi_states, psi_U, candidates) -> np.ndarray:
+    """Eq. (6) per candidate goal on the deep critic: score_j = sum_{i in U} psi_i^T phi(s_i, g_j),
+    with phi(s_i, g_j) from the critic's phi head for every pair of a state phi sees for U
+    (``phi_states``, k x obs_dim) and a candidate (``candidates``, n_g x goal_dim); (n_g,)."""
+    k, n_g = len(psi_U), len(candidates)
+    phi_UG = _phi(agent, np.repeat(phi_states, n_g, axis=0), np.tile(candidates, (k, 1)))  # pair (i, j): row i n_g + j
+    return matching.goal_scores(psi_U, phi_UG.reshape(k, n_g, -1))
 
 
 def _psi(agent, obs, action) -> np.ndarray:

@@ -230,8 +230,9 @@ def td_sr_update(M: np.ndarray, s: int, s_next: int, gamma: float, alpha: float)
 
 
 def td_successor_representation(s, s_next, n_states: int, gamma: float, alpha: float,
-                                M=None, checkpoints=None, M_true=None):
-    """M learned by TD(0) from the transitions (s, s') in order (Sec. III-B).
+                                M=None, checkpoints=None, M_true=None, update=td_sr_update):
+    """M learned by TD(0) from the transitions (s, s') in order (Sec. III-B), each step by
+    ``update(M, s, s_next, gamma, alpha)`` (default ``td_sr_update``; notebook 01 passes its own).
 
     Returns M; with ``checkpoints`` (numbers of updates) and ``M_true`` it also
     returns the max-abs error to ``M_true`` after each checkpoint.
@@ -243,7 +244,7 @@ def td_successor_representation(s, s_next, n_states: int, gamma: float, alpha: f
     marks = set() if checkpoints is None else {int(c) for c in checkpoints}
     errors = []
     for i, (si, sj) in enumerate(zip(s, s_next), start=1):
-        td_sr_update(M, si, sj, gamma, alpha)
+        update(M, si, sj, gamma, alpha)
         if i in marks:
             errors.append(np.abs(M - M_true).max())
     return M if checkpoints is None else (M, np.array(errors))

@@ -1,0 +1,173 @@
+"""The editions of the notebooks, built from the one source in ``notebooks/``.
+
+    python -m esm_lite notebooks student     # notebooks/student/NN_*.ipynb: exercises as stubs
+    python -m esm_lite notebooks executed    # notebooks/executed/NN_*.ipynb: run at teaching scale
+    python -m esm_lite notebooks check       # both editions in step with their sources?
+
+Cells are marked by cell tags (nbgrader's convention for the markers):
+- ``exercise``: a code cell holding the reference solution between ``### BEGIN SOLUTION`` and
+  ``### END SOLUTION``; the student edition replaces those lines by a ``raise NotImplementedError``;
+- ``check``: the check of the exercise above (``esm_lite.exercises.attempt``), which in the student
+  edition reports "not attempted" and hands the reference to the later cells.
+
+The executed edition runs every cell of its source at teaching scale (``ESM_QUICK`` unset) with
+nbclient, keeps the outputs and figures, and records each cell's start and end (nbclient's
+timing), from which ``section_times`` gives the minutes per section.
+"""
+from __future__ import annotations
+
+import copy
+import os
+import re
+import time
+from datetime import datetime
+from pathlib import Path
+
+import nbformat
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+EDITIONS = ("student", "executed")
+BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
+STUB = 'raise NotImplementedError("Exercise: write this part, then run the check cell below")'
+
+
+def sources(folder: Path = NOTEBOOKS) -> list[Path]:
+    """The source notebooks, NN_*.ipynb, in order."""
+    found = sorted(folder.glob("[0-9][0-9]_*.ipynb"))
+    if not found:
+        raise FileNotFoundError(f"no NN_*.ipynb notebooks in {folder}")
+    return found
+
+
+def tags(cell) -> list[str]:
+    return list(cell.get("metadata", {}).get("tags", []))
+
+
+def stub_solution(source: str, where: str = "cell") -> str:
+    """``source`` with every BEGIN/END SOLUTION block replaced by a NotImplementedError stub at
+    the block's indentation; a ValueError names ``where`` when the markers do not pair up."""
+    lines, out, inside = source.split("\n"), [], None
+    for n, line in enumerate(lines, 1):
+        stripped = line.strip()
+        if stripped == BEGIN:
+            if inside is not None:
+                raise ValueError(f"{where}, line {n}: {BEGIN} inside another solution block")
+            inside = line[: len(line) - len(line.lstrip())]
+            out.append(inside + STUB)
+        elif stripped == END:
+            if inside is None:
+                raise ValueError(f"{where}, line {n}: {END} without {BEGIN}")
+            inside = None
+        elif inside is None:
+            out.append(line)
+    if inside is not None:
+        raise ValueError(f"{where}: {BEGIN} without {END}")
+    return "\n".join(out)
+
+
+def student(nb):
+    """The student edition of a source notebook: each ``exercise`` cell's solution is a stub;
+    every other cell is as in the source. Outputs are cleared."""
+    nb = copy.deepcopy(nb)
+    for i, cell in enumerate(nb.cells):
+        marked = cell.cell_type == "code" and any(line.strip() in (BEGIN, END) for line in cell.source.split("\n"))
+        if "exercise" in tags(cell):
+            if cell.cell_type != "code" or not marked:
+                raise ValueError(f"cell {i} is tagged 'exercise' but holds no {BEGIN} ... {END} block")
+            cell.source = stub_solution(cell.source, f"cell {i}")
+        elif marked:
+            raise ValueError(f"cell {i} holds a solution block but is not tagged 'exercise'")
+        if cell.cell_type == "code":
+            cell.outputs, cell.execution_count = [], None
+    return nb
+
+
+def executed(nb, cwd: Path = NOTEBOOKS, timeout: int = 3600):
+    """The reading edition: the source run top to bottom at teaching scale (ESM_QUICK unset),
+    with its outputs; each cell's metadata holds nbclient's start and end times."""
+    from nbclient import NotebookClient
+
+    nb = copy.deepcopy(nb)
+    saved = os.environ.pop("ESM_QUICK", None)
+    try:
+        NotebookClient(nb, timeout=timeout, kernel_name="python3", record_timing=True,
+                       resources={"metadata": {"path": str(cwd)}}).execute()
+    finally:
+        if saved is not None:
+            os.environ["ESM_QUICK"] = saved
+    return nb
+
+
+def section_times(nb) -> list[tuple[str, float]]:
+    """(heading, seconds) per ``## `` section of an executed notebook, from the cells' timing
+    (the cells before the first heading count to the first section)."""
+    sections: list[list] = [["(set-up)", 0.0]]
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            heading = re.match(r"^##\s+(.+)$", cell.source.strip().split("\n")[0])
+            if heading:
+                sections.append([heading.group(1).strip(), 0.0])
+        timing = cell.get("metadata", {}).get("execution", {})
+        start, end = timing.get("iopub.execute_input"), timing.get("shell.execute_reply")
+        if start and end:
+            sections[-1][1] += (_time(end) - _time(start)).total_seconds()
+    return [(h, s) for h, s in sections if s > 0 or h != "(set-up)"]
+
+
+def _time(stamp: str) -> datetime:
+    return datetime.fromisoformat(stamp.replace("Z", "+00:00"))
+
+
+def edition_path(source: Path, edition: str) -> Path:
+    if edition not in EDITIONS:
+        raise ValueError(f"unknown edition {edition!r}; choose one of {', '.join(EDITIONS)}")
+    return source.parent / edition / source.name
+
+
+def build(edition: str, only=None, folder: Path = NOTEBOOKS) -> list[Path]:
+    """Write the ``edition`` of every source notebook (or of those whose names start with one
+    of ``only``, e.g. ["02"]); returns the paths written."""
+    written = []
+    for src in sources(folder):
+        if only and not any(src.name.startswith(o) for o in only):
+            continue
+        nb = nbformat.read(src, as_version=4)
+        start = time.perf_counter()
+        out_nb = student(nb) if edition == "student" else executed(nb, cwd=src.parent)
+        path = edition_path(src, edition)
+        path.parent.mkdir(exist_ok=True)
+        nbformat.write(out_nb, path)
+        written.append(path)
+        took = f" in {time.perf_counter() - start:.0f} s" if edition == "executed" else ""
+        print(f"wrote {path.relative_to(folder.parent)}{took}")
+    return written
+
+
+def out_of_step(folder: Path = NOTEBOOKS, which=EDITIONS) -> list[str]:
+    """What differs between the committed editions and their sources (empty: in step). The
+    student edition must equal ``student(source)`` cell by cell; the executed edition must have
+    the source's cells (type, source, tags) in order, every code cell run."""
+    problems = []
+    for src in sources(folder):
+        nb = nbformat.read(src, as_version=4)
+        for edition in which:
+            path = edition_path(src, edition)
+            if not path.exists():
+                problems.append(f"{path.relative_to(folder.parent)} is missing")
+                continue
+            have = nbformat.read(path, as_version=4)
+            want = student(nb) if edition == "student" else nb
+            if len(have.cells) != len(want.cells):
+                problems.append(f"{path.name} ({edition}): {len(have.cells)} cells, its source has {len(want.cells)}")
+                continue
+            for i, (a, b) in enumerate(zip(have.cells, want.cells)):
+                if (a.cell_type, a.source, tags(a)) != (b.cell_type, b.source, tags(b)):
+                    problems.append(f"{path.name} ({edition}): cell {i} differs from its source")
+                    break
+                if edition == "executed" and a.cell_type == "code" and a.source.strip() and a.execution_count is None:
+                    problems.append(f"{path.name} (executed): cell {i} was not run")
+                    break
+                if edition == "student" and a.cell_type == "code" and (a.outputs or a.execution_count):
+                    problems.append(f"{path.name} (student): cell {i} has outputs")
+                    break
+    return problems

@@ -1,0 +1,204 @@
+"""The notebooks' exercise checks, one per exercise, each against the package's reference.
+
+A check takes the learner's function, runs it on cases it builds and compares with the
+reference; a wrong answer raises AssertionError with a hint. ``tests/test_exercises.py``
+shows that each check passes for the notebook's written-out solution and fails for
+plausible wrong answers (a sign error, a missing discount, an off-by-one).
+
+    attempt(name, check, solution, reference, *args)
+
+runs one check in a notebook: it prints "correct" and returns ``solution`` when the check
+passes, prints "not attempted" and returns ``reference`` when the stub still raises
+NotImplementedError (the student edition, `python -m esm_lite notebooks`), and lets the
+AssertionError through when the answer is wrong, so that "run all" stops there.
+
+| notebook | exercise | check | reference |
+|---|---|---|---|
+| 01 | TD(0) update of the SR | ``check_td_sr_update`` | ``tabular.td_sr_update`` |
+| 01 | greedy diverse set U (Alg. 2 line 6) | ``check_select_diverse`` | ``matching.select_diverse`` |
+| 01 | Eq. (6) scores | ``check_goal_scores`` | ``matching.goal_scores`` |
+| 02 | Eq. (2) forward pass | ``check_successor_q`` | ``SuccessorCritic.forward`` |
+| 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
+| 02 | one constrained block step | ``check_block_step`` | ``DDPG.block_step`` |
+| 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
+| 03 | OMEGA's low-density pick | ``check_lowest_density_achievable`` | ``goals.lowest_density_achievable`` |
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from . import goals, matching, tabular
+
+
+def eq6_goals(agent, phi_states, psi_U, candidates, k_g: int):
+    """Notebook 03's exercise 1, the package's way: Eq. (6) scores of the candidates
+    (``goals.eq6_scores``) and the indices of the k_g highest, best first (``matching.select_goals``)."""
+    scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
+    return scores, matching.select_goals(scores, k_g)
+
+
+def attempt(name: str, check, solution, reference, *args):
+    """Run ``check(solution, *args)``; return the function the rest of the notebook uses."""
+    try:
+        check(solution, *args)
+    except NotImplementedError as err:
+        print(f"{name}: not attempted ({err}); the rest of the notebook uses the reference solution")
+        return reference
+    print(f"{name}: correct")
+    return solution
+
+
+def _same(yours, want, what: str, atol: float = 1e-6) -> None:
+    """AssertionError unless ``yours`` has ``want``'s shape and values."""
+    yours, want = np.asarray(yours), np.asarray(want)
+    assert yours.shape == want.shape, f"{what}: shape {yours.shape}, expected {want.shape}"
+    assert np.allclose(yours, want, atol=atol), f"{what}: values differ (largest gap {np.abs(yours - want).max():.3g})"
+
+
+# ----- notebook 01 ----------------------------------------------------------------
+
+def check_td_sr_update(update) -> None:
+    """``update(M, s, s_next, gamma, alpha)`` changes M in place as M(s) <- M(s) + alpha [e_s + gamma M(s') - M(s)]."""
+    rng = np.random.default_rng(1)
+    for gamma, alpha in ((0.9, 0.3), (0.5, 1.0), (0.99, 0.05)):
+        for s, s_next in ((0, 3), (2, 2), (5, 1)):
+            M = rng.random((6, 6))
+            yours, want = M.copy(), M.copy()
+            update(yours, s, s_next, gamma, alpha)
+            tabular.td_sr_update(want, s, s_next, gamma, alpha)
+            assert not np.array_equal(yours, M), "M is unchanged: update the row M[s] in place (M[s] += ...)"
+            _same(yours, want, f"M after the update of ({s}, {s_next}), gamma {gamma}, alpha {alpha}: "
+                               "the target is e_s + gamma M(s'), and only row s moves")
+
+
+def check_select_diverse(select) -> None:
+    """``select(F, k, first)`` is the greedy max-min order: from ``first``, add argmin_j max_{u in U} F[j, u]."""
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        F = matching.similarity_matrix(rng.normal(size=(12, 4)))
+        first, k = int(rng.integers(12)), int(rng.integers(2, 8))
+        want = matching.select_diverse(F, k, first=first)
+        yours = np.asarray(select(F, k, first))
+        assert yours.shape == (k,), f"U must hold k = {k} indices in selection order, got shape {yours.shape}"
+        assert np.array_equal(yours, want), (f"U = {yours.tolist()}, expected {want.tolist()}: each step adds the row "
+                                             "whose LARGEST similarity to U is SMALLEST, never one already in U")
+
+
+def check_goal_scores(score) -> None:
+    """``score(psi_U, phi_UG)`` with psi_U (k, d), phi_UG (k, n_g, d) is sum_i psi_i^T phi_ij, shape (n_g,)."""
+    rng = np.random.default_rng(3)
+    for k, n_g, d in ((4, 7, 3), (1, 5, 2), (6, 1, 4)):
+        psi_U, phi_UG = rng.normal(size=(k, d)), rng.normal(size=(k, n_g, d))
+        _same(score(psi_U, phi_UG), matching.goal_scores(psi_U, phi_UG),
+              f"scores for k = {k}, n_g = {n_g}, d = {d}: sum over i in U and over the d features")
+
+
+# ----- notebook 02 ----------------------------------------------------------------
+
+def toy_agent(obs_dim: int, goal_dim: int, act_dim: int, **settings):
+    """A small successor-critic DDPG with fitted normalisers, its target nets moved away from
+    the online ones (so that using one for the other shows)."""
+    from .agent import DDPG
+    from .config import TrainConfig
+
+    config = TrainConfig.for_task("fetch-reach", critic="successor", hidden=32, layers=2, successor_dim=8, **settings)
+    agent = DDPG(obs_dim, goal_dim, act_dim, config)
+    agent.obs_norm.update(np.random.default_rng(0).normal(size=(200, obs_dim)))
+    agent.goal_norm.update(np.random.default_rng(1).normal(size=(200, goal_dim)))
+    with torch.no_grad():
+        generator = torch.Generator().manual_seed(4)
+        for net in (agent.critic_target, agent.actor_target):
+            for p in net.parameters():
+                p.add_(0.3 * torch.randn(p.shape, generator=generator))
+    return agent
+
+
+def random_batch(seed: int, obs_dim: int, goal_dim: int, act_dim: int, B: int = 32) -> dict:
+    """A minibatch of random transitions with 0/1 rewards, in the buffer's keys."""
+    r = np.random.default_rng(seed)
+    f = lambda *shape: r.normal(size=shape).astype(np.float32)  # noqa: E731
+    return {"obs": f(B, obs_dim), "next_obs": f(B, obs_dim), "next2_obs": f(B, obs_dim), "goal": f(B, goal_dim),
+            "action": np.clip(f(B, act_dim), -1, 1), "reward": (r.random(B) < 0.3).astype(np.float32)}
+
+
+def check_successor_q(q_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
+    """``q_fn(critic, obs, goal, action, phi_obs)`` equals the critic's Eq. (2), with and without unit heads."""
+    from .agent import SuccessorCritic
+
+    torch.manual_seed(1)
+    for unit in (True, False):
+        critic = SuccessorCritic(obs_dim, goal_dim, act_dim, 32, 2, 8, unit_features=unit)
+        args = torch.randn(7, obs_dim), torch.randn(7, goal_dim), torch.rand(7, act_dim), torch.randn(7, obs_dim)
+        with torch.no_grad():
+            yours, want = q_fn(critic, *args), critic(*args)
+        _same(torch.as_tensor(yours).detach().numpy(), want.numpy(),
+              f"Q with unit_features={unit}: use critic.psi(obs, action) and critic.phi(phi_obs, goal), one Q per row")
+
+
+def check_bootstrap_target(target_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
+    """``target_fn(agent, batch, phi_state)`` is the agent's own Eq. (3) target for both readings of phi."""
+    for phi_state in ("current", "next"):
+        for seed in (2, 5):
+            agent, batch = toy_agent(obs_dim, goal_dim, act_dim, phi_state=phi_state), random_batch(seed, obs_dim, goal_dim, act_dim)
+            with torch.no_grad():
+                yours = torch.as_tensor(target_fn(agent, batch, phi_state)).numpy()
+            _same(yours, agent.td_target(batch).numpy(),
+                  f"target ({phi_state} reading): r + gamma (1 - r) psi'(s', a')^T phi'(x, g) with the TARGET nets, "
+                  "a' = pi'(s', g), clipped to [0, 1]", atol=1e-5)
+
+
+def check_block_step(step_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
+    """Two calls of ``step_fn(agent, block, batch)`` move ``block`` as ``DDPG.block_step`` does, and only it."""
+    for block, other in (("psi", "phi"), ("phi", "psi")):
+        yours, ref = toy_agent(obs_dim, goal_dim, act_dim, grad_clip=0.05), toy_agent(obs_dim, goal_dim, act_dim, grad_clip=0.05)
+        ref.load_state_dict(yours.state_dict())
+        nets = lambda agent: {"psi": agent.critic.psi_net, "phi": agent.critic.phi_net}  # noqa: E731
+        before = [p.clone() for p in nets(yours)[other].parameters()]
+        for seed in (3, 6):  # two steps: gradients left from the first must not leak into the second
+            step_fn(yours, block, random_batch(seed, obs_dim, goal_dim, act_dim))
+            ref.block_step(block, random_batch(seed, obs_dim, goal_dim, act_dim))
+        for p, q in zip(nets(yours)[block].parameters(), nets(ref)[block].parameters()):
+            assert torch.allclose(p, q, atol=1e-6), (f"{block}: parameters differ from DDPG.block_step: clear the "
+                                                     "gradients, back-propagate, clip this block's norm, step its optimiser")
+        assert all(torch.equal(p, b) for p, b in zip(nets(yours)[other].parameters(), before)), \
+            f"the {block} step moved {other}: step only the {block} block's optimiser"
+        norm = torch.norm(torch.stack([p.grad.norm() for p in nets(yours)[block].parameters()]))
+        assert norm <= 0.05 * (1 + 1e-5), f"gradient norm {norm:.3f} exceeds the bound grad_clip = 0.05"
+
+
+# ----- notebook 03 ----------------------------------------------------------------
+
+def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int = 1) -> None:
+    """``solution(agent, phi_states, psi_U, candidates, k_g)`` returns Eq. (6)'s scores (n_g,) and
+    the indices of the k_g highest, best first, on states and candidates from ``buffer``."""
+    rng = np.random.default_rng(seed)
+    ep, t = buffer.sample_transitions(k, rng)
+    phi_states = buffer.obs[ep, t + 1] if agent.settings.phi_state == "next" else buffer.obs[ep, t]
+    with torch.no_grad():
+        o = agent.tensor(agent.obs_norm.normalize(buffer.obs[ep, t]))
+        psi_U = agent.critic.psi(o, agent.tensor(buffer.actions[ep, t])).cpu().numpy()
+    for n_g, kg in ((40, k_g), (12, 3), (8, 8)):
+        candidates = buffer.sample_achieved_goals(n_g, rng)
+        scores, chosen = solution(agent, phi_states, psi_U, candidates, kg)
+        want, want_chosen = eq6_goals(agent, phi_states, psi_U, candidates, kg)
+        _same(scores, want, f"Eq. (6) scores of {n_g} candidates: sum over i in U of psi_i . phi(s_i, g_j), "
+                            "phi on normalised inputs", atol=1e-4)
+        assert np.array_equal(np.asarray(chosen), want_chosen), \
+            f"goals {np.asarray(chosen).tolist()}, expected {want_chosen.tolist()}: the k_g HIGHEST scores, best first"
+
+
+def check_lowest_density_achievable(pick, extra_cases=()) -> None:
+    """``pick(log_density, q, cutoff)``: the lowest-density candidate with q >= cutoff, else the highest-q one.
+    ``extra_cases``: more (log_density, q, cutoff) triples, e.g. the notebook's own snapshot."""
+    rng = np.random.default_rng(2)
+    cases = list(extra_cases)
+    cases += [(rng.normal(size=30), rng.random(30), c) for c in (0.0, 0.5, 0.99, 1.5)]
+    q, log_density = rng.random(30), rng.normal(size=30)
+    log_density[np.argsort(q)[-3]] = log_density.min() - 1.0  # the rarest candidate sits exactly at the cutoff:
+    cases.append((log_density, q, float(np.sort(q)[-3])))      # q >= cutoff keeps it
+    for log_density, q_values, cutoff in cases:
+        want = goals.lowest_density_achievable(log_density, q_values, cutoff)
+        yours = pick(log_density, q_values, cutoff)
+        assert yours == want, (f"at cutoff {cutoff:.3f} you picked {yours}, expected {want}: the LOWEST density among "
+                               "q >= cutoff; when none clears it, the highest q")

@@ -1,0 +1,61 @@
+"""The student and executed editions are built from notebooks/ and stay in step with it."""
+import nbformat
+import pytest
+from nbformat.v4 import new_code_cell, new_notebook
+
+from esm_lite import editions
+
+
+def test_committed_editions_are_in_step_with_their_sources():
+    problems = editions.out_of_step(which=("student",))
+    assert not problems, "; ".join(problems) + " (rebuild: python -m esm_lite notebooks student / executed)"
+
+
+def test_student_edition_stubs_only_the_solution_lines():
+    cell = new_code_cell("def f(x):\n    '''doc'''\n    y = 1\n    ### BEGIN SOLUTION\n    return x + y\n    ### END SOLUTION")
+    cell.metadata["tags"] = ["exercise"]
+    other = new_code_cell("print(f(1))")
+    out = editions.student(new_notebook(cells=[cell, other]))
+    assert out.cells[0].source == f"def f(x):\n    '''doc'''\n    y = 1\n    {editions.STUB}"
+    assert out.cells[1].source == "print(f(1))"
+    namespace = {}
+    exec(out.cells[0].source, namespace)
+    with pytest.raises(NotImplementedError):
+        namespace["f"](1)
+
+
+@pytest.mark.parametrize("source, tagged, message", [
+    ("x = 1\n### BEGIN SOLUTION\nx = 2", True, "without"),
+    ("x = 1\n### END SOLUTION", True, "without"),
+    ("x = 1", True, "holds no"),
+    ("### BEGIN SOLUTION\nx = 2\n### END SOLUTION", False, "not tagged"),
+])
+def test_bad_markers_are_refused(source, tagged, message):
+    cell = new_code_cell(source)
+    if tagged:
+        cell.metadata["tags"] = ["exercise"]
+    with pytest.raises(ValueError, match=message):
+        editions.student(new_notebook(cells=[cell]))
+
+
+def test_every_source_notebook_has_tagged_exercises_and_checks():
+    for path in editions.sources():
+        cells = nbformat.read(path, as_version=4).cells
+        exercise = [i for i, c in enumerate(cells) if "exercise" in editions.tags(c)]
+        check = [i for i, c in enumerate(cells) if "check" in editions.tags(c)]
+        assert exercise and len(exercise) == len(check), f"{path.name}: {len(exercise)} exercise cells, {len(check)} checks"
+        assert all(e < c for e, c in zip(exercise, check)), f"{path.name}: each check follows its exercise"
+        assert all("exercises.attempt(" in cells[i].source for i in check), f"{path.name}: a check cell calls exercises.attempt"
+
+
+def test_section_times_add_up_per_heading():
+    from nbformat.v4 import new_markdown_cell
+
+    def timed(cell, start, end):
+        cell.metadata["execution"] = {"iopub.execute_input": f"2026-01-01T00:00:{start:02d}.000Z",
+                                      "shell.execute_reply": f"2026-01-01T00:00:{end:02d}.000Z"}
+        return cell
+    nb = new_notebook(cells=[timed(new_code_cell("a"), 0, 2), new_markdown_cell("## 1. One\ntext"),
+                             timed(new_code_cell("b"), 3, 10), timed(new_code_cell("c"), 10, 11),
+                             new_markdown_cell("## 2. Two"), timed(new_code_cell("d"), 20, 50)])
+    assert editions.section_times(nb) == [("(set-up)", 2.0), ("1. One", 8.0), ("2. Two", 30.0)]

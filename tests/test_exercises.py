@@ -1,0 +1,258 @@
+"""Every exercise check passes for the notebook's written-out solution (taken from the source
+notebook's ``exercise`` cell) and fails for plausible wrong answers."""
+from unittest.mock import MagicMock
+
+import nbformat
+import numpy as np
+import pytest
+import torch
+
+from esm_lite import editions, exercises, goals
+from esm_lite.buffer import EpisodeBuffer
+from esm_lite.config import TrainConfig
+from esm_lite.tasks import get_task
+from esm_lite.train import make_agent
+
+
+def solution(notebook: str, name: str):
+    """The function ``name`` as the source notebook's exercise cell writes it out."""
+    path = next(p for p in editions.sources() if p.name.startswith(notebook))
+    cells = [c for c in nbformat.read(path, as_version=4).cells if "exercise" in editions.tags(c)]
+    cell = next(c for c in cells if f"def {name}(" in c.source)
+    namespace = {"np": np, "torch": torch}
+    exec(cell.source, namespace)
+    return namespace[name]
+
+
+def stub(notebook: str, name: str):
+    """The same function as the student edition has it."""
+    path = next(p for p in editions.sources() if p.name.startswith(notebook))
+    cell = next(c for c in editions.student(nbformat.read(path, as_version=4)).cells if f"def {name}(" in c.source)
+    namespace = {"np": np, "torch": torch}
+    exec(cell.source, namespace)
+    return namespace[name]
+
+
+def fails(check, wrong, *args):
+    with pytest.raises(AssertionError):
+        check(wrong, *args)
+
+
+# ----- notebook 01 -----------------------------------------------------------------
+
+def test_td_sr_update_check():
+    exercises.check_td_sr_update(solution("01", "my_td_sr_update"))
+
+    def no_discount(M, s, s_next, gamma, alpha):
+        target = M[s_next].copy()
+        target[s] += 1.0
+        M[s] += alpha * (target - M[s])
+
+    def sign_error(M, s, s_next, gamma, alpha):
+        target = gamma * M[s_next]
+        target[s] += 1.0
+        M[s] -= alpha * (target - M[s])
+
+    def onehot_of_next_state(M, s, s_next, gamma, alpha):
+        target = gamma * M[s_next]
+        target[s_next] += 1.0
+        M[s] += alpha * (target - M[s])
+
+    def not_in_place(M, s, s_next, gamma, alpha):
+        M = M.copy()
+        exercises.tabular.td_sr_update(M, s, s_next, gamma, alpha)
+        return M
+
+    for wrong in (no_discount, sign_error, onehot_of_next_state, not_in_place):
+        fails(exercises.check_td_sr_update, wrong)
+
+
+def test_select_diverse_check():
+    exercises.check_select_diverse(solution("01", "my_select_diverse"))
+
+    def nearest_first(F, k, first):  # Dijkstra's / Prim's rule: add the nearest row
+        chosen, closest = [first], np.array(F[first], float)
+        closest[first] = -np.inf
+        for _ in range(k - 1):
+            nxt = int(np.argmax(closest))
+            chosen.append(nxt)
+            closest = np.maximum(closest, F[nxt])
+            closest[chosen] = -np.inf
+        return np.array(chosen)
+
+    def mean_not_max(F, k, first):
+        chosen = [first]
+        for _ in range(k - 1):
+            score = F[:, chosen].mean(axis=1)
+            score[chosen] = np.inf
+            chosen.append(int(np.argmin(score)))
+        return np.array(chosen)
+
+    def one_too_few(F, k, first):
+        return solution("01", "my_select_diverse")(F, k - 1, first)
+
+    def min_not_max(F, k, first):  # each row's SMALLEST similarity to U, not its largest
+        chosen, closest = [first], np.array(F[first], float)
+        closest[first] = np.inf
+        for _ in range(k - 1):
+            nxt = int(np.argmin(closest))
+            chosen.append(nxt)
+            closest = np.minimum(closest, F[nxt])
+            closest[chosen] = np.inf
+        return np.array(chosen)
+
+    def ignores_first(F, k, first):
+        return solution("01", "my_select_diverse")(F, k, 0)
+
+    for wrong in (nearest_first, mean_not_max, one_too_few, min_not_max, ignores_first):
+        fails(exercises.check_select_diverse, wrong)
+
+
+def test_goal_scores_check():
+    exercises.check_goal_scores(solution("01", "my_goal_scores"))
+    for wrong in (lambda psi_U, phi_UG: np.einsum("kd,kgd->kg", psi_U, phi_UG),      # no sum over U
+                  lambda psi_U, phi_UG: np.einsum("kd,kgd->g", psi_U, phi_UG) / len(psi_U),  # a mean
+                  lambda psi_U, phi_UG: np.einsum("d,kgd->g", psi_U[0], phi_UG)):     # one psi for all of U
+        fails(exercises.check_goal_scores, wrong)
+
+
+# ----- notebook 02 -----------------------------------------------------------------
+
+def test_successor_q_check():
+    exercises.check_successor_q(solution("02", "my_successor_q"))
+    for wrong in (lambda c, o, g, a, po: (c.psi_net(torch.cat([o, a], -1)) * c.phi_net(torch.cat([po, g], -1))).sum(-1),
+                  lambda c, o, g, a, po: (c.psi(o, a) * c.phi(o, g)).sum(-1),           # phi of the wrong state
+                  lambda c, o, g, a, po: (c.psi(o, a) * c.phi(po, g)).sum(0)):          # sum over the batch
+        fails(exercises.check_successor_q, wrong)
+
+
+def bootstrap_variant(online=False, no_alive=False, no_clip=False, swap_states=False):
+    def target(agent, batch, phi_state):
+        key = "next_obs" if (phi_state == "current") != swap_states else "next2_obs"
+        with torch.no_grad():
+            o2, g = agent.inputs(batch["next_obs"], batch["goal"])
+            x = agent.tensor(agent.obs_norm.normalize(batch[key]))
+            actor, critic = (agent.actor, agent.critic) if online else (agent.actor_target, agent.critic_target)
+            q = (critic.psi(o2, actor(o2, g)) * critic.phi(x, g)).sum(-1)
+            r = agent.tensor(batch["reward"])
+            y = r + agent.settings.gamma * (1.0 if no_alive else 1.0 - r) * q
+            return y if no_clip else y.clamp(0.0, 1.0)
+    return target
+
+
+def test_bootstrap_target_check():
+    exercises.check_bootstrap_target(solution("02", "my_bootstrap_target"))
+    exercises.check_bootstrap_target(bootstrap_variant())  # the variant machinery itself is right
+    for wrong in dict(online=True), dict(no_alive=True), dict(no_clip=True), dict(swap_states=True):
+        fails(exercises.check_bootstrap_target, bootstrap_variant(**wrong))
+
+
+def block_step_variant(clip=True, zero_grad=True, both_blocks=False, other_opt=False):
+    def step(agent, block, batch):
+        net = agent.critic.psi_net if block == "psi" else agent.critic.phi_net
+        opt = agent.psi_opt if (block == "psi") != other_opt else agent.phi_opt
+        loss = agent.critic_loss(batch)
+        if zero_grad:
+            agent.critic.zero_grad()
+        loss.backward()
+        if clip:
+            params = agent.critic.parameters() if both_blocks else net.parameters()
+            torch.nn.utils.clip_grad_norm_(params, agent.settings.grad_clip)
+        opt.step()
+    return step
+
+
+def test_block_step_check():
+    exercises.check_block_step(solution("02", "my_block_step"))
+    exercises.check_block_step(block_step_variant())
+    for wrong in dict(clip=False), dict(zero_grad=False), dict(both_blocks=True), dict(other_opt=True):
+        fails(exercises.check_block_step, block_step_variant(**wrong))
+
+
+# ----- notebook 03 -----------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def maze_agent_and_buffer():
+    config = TrainConfig.for_task("point-smaze", critic="successor", goals="esm", hidden=16, layers=1, successor_dim=8)
+    env = get_task("point-smaze").make_env()
+    agent = make_agent(config, env)
+    space, T, rng = env.observation_space, 20, np.random.default_rng(0)
+    obs_dim = space["observation"].shape[0]
+    buffer = EpisodeBuffer(6, T, obs_dim, 2, agent.act_dim)
+    for _ in range(6):
+        obs = rng.normal(size=(T + 1, obs_dim)).astype(np.float32)
+        buffer.store_episode(obs, obs[:, :2], rng.uniform(-1, 1, (T, agent.act_dim)), obs[-1, :2], obs[-1, :2], False)
+    agent.obs_norm.update(buffer.obs[:6].reshape(-1, obs_dim))
+    agent.goal_norm.update(rng.normal(size=(100, 2)) * 3)
+    env.close()
+    return agent, buffer
+
+
+def test_eq6_goals_check(maze_agent_and_buffer):
+    agent, buffer = maze_agent_and_buffer
+    exercises.check_eq6_goals(solution("03", "my_eq6_goals"), agent, buffer)
+    exercises.check_eq6_goals(exercises.eq6_goals, agent, buffer)
+
+    def lowest_first(agent, phi_states, psi_U, candidates, k_g):
+        scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
+        return scores, np.argsort(scores, kind="stable")[:k_g]
+
+    def raw_inputs(agent, phi_states, psi_U, candidates, k_g):  # phi on unnormalised observations and goals
+        k, n_g = len(psi_U), len(candidates)
+        with torch.no_grad():
+            phi = agent.critic.phi(agent.tensor(np.repeat(phi_states, n_g, 0)), agent.tensor(np.tile(candidates, (k, 1))))
+        scores = np.einsum("kd,kgd->g", psi_U, phi.numpy().reshape(k, n_g, -1))
+        return scores, np.argsort(-scores, kind="stable")[:k_g]
+
+    def one_short(agent, phi_states, psi_U, candidates, k_g):
+        scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
+        return scores, np.argsort(-scores, kind="stable")[: k_g - 1]
+
+    for wrong in (lowest_first, raw_inputs, one_short):
+        fails(exercises.check_eq6_goals, wrong, agent, buffer)
+
+
+def test_lowest_density_check():
+    exercises.check_lowest_density_achievable(solution("03", "my_lowest_density_achievable"))
+
+    def highest_density(log_density, q, cutoff):
+        viable = q >= cutoff
+        return int(np.argmax(q)) if not viable.any() else int(np.argmax(np.where(viable, log_density, -np.inf)))
+
+    def strict_cutoff(log_density, q, cutoff):  # q > cutoff: drops a candidate exactly at the cutoff
+        viable = q > cutoff
+        return int(np.argmax(q)) if not viable.any() else int(np.argmin(np.where(viable, log_density, np.inf)))
+
+    def ignores_cutoff(log_density, q, cutoff):
+        return int(np.argmin(log_density))
+
+    def wrong_fallback(log_density, q, cutoff):
+        viable = q >= cutoff
+        return int(np.argmin(log_density)) if not viable.any() else int(np.argmin(np.where(viable, log_density, np.inf)))
+
+    for wrong in (highest_density, strict_cutoff, ignores_cutoff, wrong_fallback):
+        fails(exercises.check_lowest_density_achievable, wrong)
+
+
+# ----- the student edition's stubs ---------------------------------------------------
+
+@pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
+                                            ("01", "my_goal_scores"), ("02", "my_successor_q"),
+                                            ("02", "my_bootstrap_target"), ("02", "my_block_step"),
+                                            ("03", "my_eq6_goals"), ("03", "my_lowest_density_achievable")])
+def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
+    fn = stub(notebook, name)
+    assert editions.BEGIN not in inspect_source(notebook, name, student=True)
+    args = [MagicMock() for _ in range(fn.__code__.co_argcount)]  # any argument: the stub raises first
+    with pytest.raises(NotImplementedError):
+        fn(*args)
+    reference = object()
+    assert exercises.attempt("Exercise", lambda f: f(*args), fn, reference) is reference
+    assert "not attempted" in capsys.readouterr().out
+
+
+def inspect_source(notebook, name, student=False):
+    path = next(p for p in editions.sources() if p.name.startswith(notebook))
+    nb = nbformat.read(path, as_version=4)
+    nb = editions.student(nb) if student else nb
+    return next(c.source for c in nb.cells if f"def {name}(" in c.source)
