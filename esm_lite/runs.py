@@ -27,6 +27,7 @@ RESUMABLE_CHANGES = ("steps", "eval_every", "cycles_per_epoch", "device")
 COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavior_success",
            "critic_loss", "actor_loss", "wall_s"]
 SUCCESSOR_COLUMNS = ["psi_F_p50", "psi_rank"]  # successor runs only: median F and effective rank of Psi
+MAZE_COLUMNS = ["farthest_cell", "cells_visited"]  # mazes only: exploration so far (esm_lite.train.MazeCoverage)
 
 
 def invocation() -> str:
@@ -127,7 +128,7 @@ class Run:
     def write_progress(self, rows: list[dict]) -> None:
         tmp = self.progress_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as fh:
-            extra = [c for c in SUCCESSOR_COLUMNS if any(c in row for row in rows)]
+            extra = [c for c in SUCCESSOR_COLUMNS + MAZE_COLUMNS if any(c in row for row in rows)]
             writer = csv.DictWriter(fh, fieldnames=COLUMNS + extra, restval="nan")
             writer.writeheader()
             writer.writerows(rows)

@@ -5,7 +5,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from esm_lite.methods import style
-from esm_lite.tabular import METHODS, GridWorld, curve_summary
+from esm_lite.exploration import METHODS, curve_summary
+from esm_lite.tabular import GridWorld
 
 METHOD_COLORS = {m: style(m)["color"] for m in METHODS}
 """One colour per behaviour-goal selector: the registry's (esm_lite.methods), as in every figure."""

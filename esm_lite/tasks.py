@@ -88,15 +88,47 @@ class Task:
         """The x-y centre of the maze's start (``"r"``) or goal (``"g"``) cell, in the
         environment's coordinates (the map centred on the origin; resets add up to a quarter
         cell of noise)."""
-        maze_map = self.env_kwargs.get("maze_map")
-        if maze_map is None:
-            raise ValueError(f"task {self.name!r} has no maze map; choose a maze task")
+        maze_map = self._maze_map()
         rows, cols, scale = len(maze_map), len(maze_map[0]), self.maze_scale
         for i, row in enumerate(maze_map):
             for j, value in enumerate(row):
                 if value == cell:
                     return np.array([(j + 0.5) * scale - cols * scale / 2, rows * scale / 2 - (i + 0.5) * scale])
         raise ValueError(f"the map of {self.name!r} has no cell {cell!r}; use 'r' (start) or 'g' (goal)")
+
+    def maze_cells(self, xy) -> np.ndarray:
+        """The (row, column) of the map cell that holds each x-y point, (B, 2) -> (B, 2) ints,
+        clipped to the map (the inverse of ``cell_xy``)."""
+        maze_map = self._maze_map()
+        rows, cols, scale = len(maze_map), len(maze_map[0]), self.maze_scale
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        j = np.clip(np.floor((xy[:, 0] + cols * scale / 2) / scale), 0, cols - 1)
+        i = np.clip(np.floor((rows * scale / 2 - xy[:, 1]) / scale), 0, rows - 1)
+        return np.stack([i, j], axis=1).astype(int)
+
+    def steps_from_start(self) -> np.ndarray:
+        """(rows, cols) shortest path length in cells from the start cell to every free cell of
+        the map (moves between neighbouring cells), -1 on walls and unreachable cells."""
+        maze_map = self._maze_map()
+        free = np.array([[v != 1 for v in row] for row in maze_map])
+        (start,) = [(i, j) for i, row in enumerate(maze_map) for j, v in enumerate(row) if v == R]
+        distance = np.full(free.shape, -1)
+        distance[start], frontier = 0, [start]
+        while frontier:
+            nxt = []
+            for i, j in frontier:
+                for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+                    if 0 <= a < free.shape[0] and 0 <= b < free.shape[1] and free[a, b] and distance[a, b] < 0:
+                        distance[a, b] = distance[i, j] + 1
+                        nxt.append((a, b))
+            frontier = nxt
+        return distance
+
+    def _maze_map(self):
+        maze_map = self.env_kwargs.get("maze_map")
+        if maze_map is None:
+            raise ValueError(f"task {self.name!r} has no maze map; choose a maze task")
+        return maze_map
 
     def compute_reward(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """Sparse reward of Sec. III-A, batch in, batch out: (B, goal_dim) x2 -> (B,) of 0/1."""

@@ -72,6 +72,27 @@ def rollout(envs, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dic
                 success=success)
 
 
+class MazeCoverage:
+    """How far training has explored a maze: the map cells that any achieved goal of a
+    training rollout has entered so far. ``farthest_cell``: the largest path distance from
+    the start cell among them (in cells; the goal cell's is ``goal_distance``);
+    ``cells_visited``: their share of the free cells."""
+
+    def __init__(self, task: Task):
+        self.task, self.distance = task, task.steps_from_start()
+        self.visited = np.zeros(self.distance.shape, bool)
+        self.goal_distance = int(self.distance[tuple(task.maze_cells(task.cell_xy("g"))[0])])
+
+    def add(self, achieved_goals: np.ndarray) -> None:
+        cells = self.task.maze_cells(achieved_goals)
+        self.visited[cells[:, 0], cells[:, 1]] = True
+
+    def row(self) -> dict:
+        reached = self.visited & (self.distance >= 0)
+        return {"farthest_cell": int(self.distance[reached].max()) if reached.any() else 0,
+                "cells_visited": round(float(reached.sum() / (self.distance >= 0).sum()), 4)}
+
+
 def make_agent(config: TrainConfig, env) -> DDPG:
     """The DDPG agent for this config and environment (the critic chosen by ``config.critic``)."""
     space = env.observation_space
@@ -143,6 +164,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     buffer = EpisodeBuffer(capacity, T, space["observation"].shape[0], space["desired_goal"].shape[0],
                            agent.act_dim)
     counters = {"epoch": 0, "env_steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0}
+    coverage = MazeCoverage(task) if "maze_map" in task.env_kwargs else None
     rows: list[dict] = []
     state = run.load_checkpoint() if resume else None
     if state is not None:
@@ -152,6 +174,8 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
         rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
         counters, rows = state["counters"], state["rows"]
+        if coverage is not None and "visited" in state:
+            coverage.visited = state["visited"]
     run.write_config(config, counters["wall_s"], "running", command)
     run.write_progress(rows)
     run.truncate_rollouts(counters["episodes"])
@@ -179,6 +203,8 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
                     if not np.array_equal(episodes["goals"][i], episodes["desired"][i]):
                         seen.append(episodes["desired"][i : i + 1])  # so a far desired goal is not clipped
                     agent.goal_norm.update(np.concatenate(seen))
+                    if coverage is not None:
+                        coverage.add(episodes["ag"][i, : L + 1])
                 rollout_rows += rollout_records(counters["epoch"] + 1, counters["episodes"], episodes)
                 steps = int(episodes["length"].sum())
                 counters["env_steps"] += steps
@@ -206,9 +232,12 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
             if agent.successor:  # how much psi varies over the buffer, as Alg. 2 will see it
                 x = psi_spread(agent, buffer, rng=np.random.default_rng([config.seed, counters["epoch"]]))
                 rows[-1].update(psi_F_p50=round(x["F_p50"], 4), psi_rank=round(x["effective_rank"], 3))
+            if coverage is not None:
+                rows[-1].update(coverage.row())
             run.save_checkpoint({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
                                  "selector": selector.state_dict(), "rng": rng.bit_generator.state,
-                                 "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows})
+                                 "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows,
+                                 **({"visited": coverage.visited.copy()} if coverage is not None else {})})
             run.write_progress(rows)
             run.append_rollouts(rollout_rows)
             bar.set_postfix(test_success=f"{test_success:.2f}")

@@ -38,6 +38,34 @@ def test_run_folder_holds_config_progress_and_checkpoint(tmp_path):
     assert run.checkpoint_path.exists()
 
 
+def test_maze_run_records_how_far_it_explored(tmp_path, interrupted_run):
+    config = tiny_config("point-umaze", steps=1200)
+    run = train(config, tmp_path / "run", progress_bar=False)
+    with open(run.progress_path) as fh:
+        assert csv.DictReader(fh).fieldnames == COLUMNS + ["farthest_cell", "cells_visited"]
+    rows = read_progress(run.progress_path)
+    farthest = [r["farthest_cell"] for r in rows]
+    assert farthest == sorted(farthest) and 0 <= farthest[-1] <= 6  # never shrinks; the goal cell is 6 away
+    assert all(0 < r["cells_visited"] <= 1 for r in rows)
+    assert len(rows) >= 2
+    interrupted_run(config, tmp_path / "cut", epoch=2)
+    resumed = train(config, tmp_path / "cut", resume=True, progress_bar=False)
+    assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(run.progress_path)
+
+
+def test_maze_coverage_counts_cells_along_the_path():
+    from esm_lite.tasks import get_task
+    from esm_lite.train import MazeCoverage
+
+    task = get_task("point-smaze")
+    coverage = MazeCoverage(task)
+    assert coverage.goal_distance == 10 and coverage.row() == {"farthest_cell": 0, "cells_visited": 0.0}
+    coverage.add(np.stack([task.cell_xy("r"), task.cell_xy("r") + [1.0, 0.0]]))  # the start and its right neighbour
+    assert coverage.row() == {"farthest_cell": 1, "cells_visited": round(2 / 11, 4)}
+    coverage.add(task.cell_xy("g")[None] + 0.3)  # within the goal cell
+    assert coverage.row()["farthest_cell"] == 10
+
+
 def test_successor_run_records_how_much_psi_varies(tmp_path):
     run = train(tiny_config(critic="successor", successor_dim=8), tmp_path / "run", progress_bar=False)
     with open(run.progress_path) as fh:
