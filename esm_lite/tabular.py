@@ -209,6 +209,42 @@ def state_action_sr(env: GridWorld, pi, gamma: float) -> np.ndarray:
     return np.eye(env.n_states)[:, None, :] + gamma * env.P @ M
 
 
+def monte_carlo_sr(env: GridWorld, pi, s: int, a: int, gamma: float, episodes: int,
+                   rng: np.random.Generator, tol: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """Monte Carlo estimate of M_pi(s, a, .) = E[sum_t gamma^t e_{s_t}] with s_0 = s, a_0 = a and
+    pi afterwards, from ``episodes`` sampled walks, each cut once gamma^t < ``tol``: the mean
+    (S,) and its standard error (S,). Independent of the Bellman equation that defines M."""
+    if episodes < 2:
+        raise ValueError(f"episodes must be at least 2 for a standard error, got {episodes}")
+    pi, S = _check_policy(env, pi), env.n_states
+    P_pi, horizon = policy_transition_matrix(env, pi), int(np.ceil(np.log(tol) / np.log(_check_gamma(gamma))))
+    visits = np.zeros((episodes, S))
+    state = np.full(episodes, s)
+    rows = np.arange(episodes)
+    for t in range(horizon):
+        visits[rows, state] += gamma ** t
+        probs = env.P[s, a][None].repeat(episodes, 0) if t == 0 else P_pi[state]
+        state = np.minimum((np.cumsum(probs, axis=1) < rng.random((episodes, 1))).sum(axis=1), S - 1)
+    return visits.mean(axis=0), visits.std(axis=0, ddof=1) / np.sqrt(episodes)
+
+
+def first_reach_q(env: GridWorld, pi, goal: int, gamma: float) -> np.ndarray:
+    """The first-reach goal value that notebooks 02 and 03 learn, with termination:
+    Q(s, a, g) = E[gamma^(tau - 1)], tau >= 1 the first step with s_tau = g (reward 1 there,
+    then the episode ends), in closed form; shape (S, A), every entry in [0, 1].
+
+    It is not M(s, a, g), which counts every (discounted) visit to g: for s != g,
+    M(s, a, g) = gamma M(g, g) Q(s, a, g), and the factor gamma M(g, g) >= gamma differs
+    from goal to goal (largest where the policy keeps returning to g)."""
+    P_pi, S = policy_transition_matrix(env, pi), env.n_states
+    others = np.arange(S) != goal
+    # h(x) = E[gamma^sigma] for sigma the first time at g from x: h(g) = 1, h(x) = gamma sum_x' P_pi(x, x') h(x')
+    A = np.eye(int(others.sum())) - gamma * P_pi[np.ix_(others, others)]
+    h = np.ones(S)
+    h[others] = np.linalg.solve(A, gamma * P_pi[others, goal])
+    return env.P @ h
+
+
 def sample_transitions(env: GridWorld, pi, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """n transitions (s, s'), s uniform over states and s' ~ P_pi(s, .), for learning M by TD."""
     if n < 1:

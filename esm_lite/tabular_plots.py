@@ -1,6 +1,7 @@
 """Figures of notebook 01, one function per figure, each returning the matplotlib Figure."""
 from __future__ import annotations
 
+import matplotlib.patheffects as path_effects
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -10,14 +11,30 @@ from esm_lite.tabular import GridWorld
 
 METHOD_COLORS = {m: style(m)["color"] for m in METHODS}
 """One colour per behaviour-goal selector: the registry's (esm_lite.methods), as in every figure."""
+METHOD_MARKERS = dict(zip(METHODS, "osD^"))
+"""A marker per selector, so that curves lying on top of each other stay visible."""
+WALL = "#8c8c8c"
+"""Walls are mid grey with hatching: distinct from the low end of every colour map used here."""
+OUTLINE = [path_effects.withStroke(linewidth=2.5, foreground="black")]
+"""White text with a black outline reads on any cell colour."""
 
 
-def _draw_grid(ax, env: GridWorld, values, title: str, cmap: str = "viridis"):
-    """A per-state vector on the map (walls white), with the start and goal marked."""
-    image = ax.imshow(env.to_grid(values), cmap=cmap)
+def _draw_grid(ax, env: GridWorld, values, title: str, cmap: str = "viridis", colorbar: bool = True):
+    """A per-state vector on the map (walls grey and hatched), with the start and goal marked,
+    and a colour bar unless ``colorbar`` is False."""
+    colormap = plt.get_cmap(cmap).copy()
+    colormap.set_bad(WALL)
+    grid = env.to_grid(values)
+    image = ax.imshow(np.ma.masked_invalid(grid), cmap=colormap)
+    walls = np.argwhere(~np.isfinite(grid))
+    for row, col in walls:
+        ax.add_patch(plt.Rectangle((col - 0.5, row - 0.5), 1, 1, facecolor=WALL, edgecolor="0.3", hatch="///", lw=0))
     for state, label in ((env.start, "S"), (env.goal, "G")):
         row, col = env.cells[state]
-        ax.text(col, row, label, ha="center", va="center", color="white", fontweight="bold")
+        ax.text(col, row, label, ha="center", va="center", color="white", fontweight="bold", path_effects=OUTLINE,
+                zorder=5)
+    if colorbar:
+        ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.03)
     ax.set_title(title, fontsize=9)
     ax.set_xticks([])
     ax.set_yticks([])
@@ -39,11 +56,11 @@ def plot_sr_rows(env: GridWorld, M, states, labels=None):
     """Rows M(s, .) drawn on the grid, one panel per state in ``states``."""
     states = list(states)
     labels = labels or [f"M(s={s}, .)" for s in states]
-    fig, axes = plt.subplots(1, len(states), figsize=(2.8 * len(states), 2.9))
+    fig, axes = plt.subplots(1, len(states), figsize=(3.2 * len(states), 2.9))
     for ax, s, label in zip(np.atleast_1d(axes), states, labels):
         _draw_grid(ax, env, M[s], label, cmap="magma")
         row, col = env.cells[s]
-        ax.plot(col, row, "c*", markersize=10)
+        ax.plot(col, row, "c*", markersize=10, markeredgecolor="k", zorder=4)
     fig.tight_layout()
     return fig
 
@@ -51,7 +68,7 @@ def plot_sr_rows(env: GridWorld, M, states, labels=None):
 def plot_eigenvectors(env: GridWorld, eigvals, eigvecs):
     """Leading eigenvectors of the SR on the grid; their sign changes fall on bottlenecks."""
     n = eigvecs.shape[1]
-    fig, axes = plt.subplots(1, n, figsize=(2.6 * n, 2.8))
+    fig, axes = plt.subplots(1, n, figsize=(3.0 * n, 2.8))
     limit = np.abs(eigvecs).max()
     for i, ax in enumerate(np.atleast_1d(axes)):
         image = _draw_grid(ax, env, eigvecs[:, i], f"eigenvector {i + 1} ({eigvals[i]:.1f})", cmap="coolwarm")
@@ -64,20 +81,30 @@ def plot_goal_values(env: GridWorld, value_maps, titles):
     """Several value maps V = M r on the grid side by side (e.g. one per goal, same M)."""
     fig, axes = plt.subplots(1, len(value_maps), figsize=(3.2 * len(value_maps), 3.0))
     for ax, V, title in zip(np.atleast_1d(axes), value_maps, titles):
-        fig.colorbar(_draw_grid(ax, env, V, title), ax=ax, fraction=0.046)
+        _draw_grid(ax, env, V, title)
     fig.tight_layout()
     return fig
 
 
-def plot_similarity(F, U):
-    """F as a heatmap with the rows and columns of U, in selection order, outlined."""
+def plot_similarity(F, U, order=None, groups=None):
+    """F as a heatmap with the rows and columns of U outlined. ``order`` sorts the transitions
+    (e.g. by room, then by position) so that the blocks show; ``groups`` (one label per
+    transition, in the original order) draws a line between consecutive groups."""
     F = np.asarray(F)
-    fig, ax = plt.subplots(figsize=(4.2, 3.6))
-    image = ax.imshow(F, cmap="viridis", vmin=min(0.0, F.min()), vmax=1.0)
-    for u in U:
-        ax.axhline(u, color="red", lw=0.6, alpha=0.6)
-        ax.axvline(u, color="red", lw=0.6, alpha=0.6)
-    ax.set_title(f"F = normalised $\\Psi\\Psi^T$ (n = {len(F)}), U in red", fontsize=9)
+    order = np.arange(len(F)) if order is None else np.asarray(order)
+    where = np.argsort(order)  # original index -> position in the sorted picture
+    fig, ax = plt.subplots(figsize=(4.4, 3.8))
+    image = ax.imshow(F[np.ix_(order, order)], cmap="viridis", vmin=min(0.0, F.min()), vmax=1.0)
+    for u in np.asarray(U):
+        ax.axhline(where[u], color="red", lw=0.6, alpha=0.7)
+        ax.axvline(where[u], color="red", lw=0.6, alpha=0.7)
+    if groups is not None:
+        sorted_groups = np.asarray(groups)[order]
+        for edge in np.flatnonzero(sorted_groups[1:] != sorted_groups[:-1]) + 0.5:
+            ax.axhline(edge, color="white", lw=1.2)
+            ax.axvline(edge, color="white", lw=1.2)
+    sorted_by = "" if groups is None else ", sorted by room (white lines)"
+    ax.set_title(f"F = normalised $\\Psi\\Psi^T$ (n = {len(F)}){sorted_by}; U in red", fontsize=8)
     ax.set_xlabel("transition j")
     ax.set_ylabel("transition i")
     fig.colorbar(image, ax=ax, fraction=0.046)
@@ -90,12 +117,14 @@ def plot_selection(env: GridWorld, sampled_states, U_states, goal_states, scores
     fig, ax = plt.subplots(figsize=(4.8, 4.4))
     _draw_grid(ax, env, scores, "Eq. (6) score of each goal; U numbered; goals starred", cmap="Greens")
     sampled = env.cells[np.asarray(sampled_states)]
-    ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled (n)")
+    ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled (n)", zorder=2)
+    goals = env.cells[np.asarray(goal_states)]  # the stars sit a third of a cell up-right, under U's numbers
+    ax.plot(goals[:, 1] + 0.3, goals[:, 0] - 0.3, "*", color="gold", markeredgecolor="k", markersize=12,
+            label="goals (k_g)", zorder=3)
     for order, s in enumerate(U_states, start=1):
         row, col = env.cells[s]
-        ax.text(col, row, str(order), ha="center", va="center", color="red", fontsize=8, fontweight="bold")
-    goals = env.cells[np.asarray(goal_states)]
-    ax.plot(goals[:, 1], goals[:, 0], "*", color="gold", markeredgecolor="k", markersize=14, label="goals (k_g)")
+        ax.text(col, row, str(order), ha="center", va="center", color="red", fontsize=8, fontweight="bold",
+                path_effects=[path_effects.withStroke(linewidth=2, foreground="white")], zorder=4)
     ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
     fig.tight_layout()
     return fig
@@ -104,17 +133,19 @@ def plot_selection(env: GridWorld, sampled_states, U_states, goal_states, scores
 def plot_curves(results: dict, key: str = "test_success", ylabel: str = "test success (desired goal)"):
     """Fig. 2 (key="test_success") or Fig. 4 (key="behavior_success") style: median and 25th-75th band."""
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
-    for method in [m for m in METHODS if m in results]:
+    for i, method in enumerate([m for m in METHODS if m in results]):
         summary = curve_summary(results[method], key)
         color = METHOD_COLORS[method]
-        ax.plot(summary["steps"], summary["median"], color=color, label=method.upper())
-        ax.fill_between(summary["steps"], summary["q25"], summary["q75"], color=color, alpha=0.2)
+        # thinner lines and their markers on top: medians that coincide stay visible
+        ax.plot(summary["steps"], summary["median"], color=color, label=method.upper(), lw=3.2 - 0.7 * i,
+                marker=METHOD_MARKERS[method], markersize=6 - i, markevery=max(1, len(summary["steps"]) // 8), zorder=3 + i)
+        ax.fill_between(summary["steps"], summary["q25"], summary["q75"], color=color, alpha=0.15)
     n_seeds = len(next(iter(results.values())))
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
     ax.set_ylim(-0.03, 1.03)
     ax.set_title(f"median and 25th-75th percentile over {n_seeds} seeds", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, title="lines that coincide lie on top of each other", title_fontsize=7)
     fig.tight_layout()
     return fig
 
@@ -127,7 +158,8 @@ def plot_goal_distance(results: dict, env: GridWorld, window: int = 10):
     for method in [m for m in METHODS if m in results]:
         per_seed = np.stack([np.convolve(dist[r.behavior_goals], kernel, mode="valid") for r in results[method]])
         ax.plot(np.arange(window, per_seed.shape[1] + window), np.median(per_seed, axis=0),
-                color=METHOD_COLORS[method], label=method.upper())
+                color=METHOD_COLORS[method], label=method.upper(), marker=METHOD_MARKERS[method],
+                markevery=max(1, per_seed.shape[1] // 8))
     ax.axhline(dist[env.goal], color="k", ls="--", lw=0.8, label="desired goal")
     ax.set_xlabel("episode")
     ax.set_ylabel("behaviour goal: steps from start")

@@ -113,3 +113,32 @@ def test_bad_shapes_are_refused(four_rooms):
         tabular.successor_features(np.eye(four_rooms.n_states), np.ones((3, 2)))
     with pytest.raises(ValueError, match="values must have shape"):
         four_rooms.to_grid(np.ones(3))
+
+
+def test_monte_carlo_sr_agrees_with_the_closed_form(four_rooms):
+    pi = tabular.uniform_policy(four_rooms)
+    M_sa = tabular.state_action_sr(four_rooms, pi, 0.8)
+    mean, se = tabular.monte_carlo_sr(four_rooms, pi, four_rooms.start, 1, 0.8, 3000, np.random.default_rng(0))
+    assert mean.sum() == pytest.approx((1 - 0.8 ** np.ceil(np.log(1e-4) / np.log(0.8))) / 0.2, rel=1e-9)
+    assert np.abs(mean - M_sa[four_rooms.start, 1]).max() < 0.05
+    visited = M_sa[four_rooms.start, 1] > 0.01  # far states: a handful of walks, a heavy tail
+    assert np.mean((np.abs(mean - M_sa[four_rooms.start, 1]) <= 3 * se)[visited]) > 0.9
+    wrong = tabular.state_action_sr(four_rooms, pi, 0.7)[four_rooms.start, 1]  # another discount is far off
+    assert np.abs(mean - wrong).max() > 0.2
+
+
+def test_first_reach_q_is_m_over_its_revisit_factor(four_rooms):
+    pi = tabular.uniform_policy(four_rooms)
+    gamma, goal = 0.9, four_rooms.goal
+    M = tabular.successor_representation(tabular.policy_transition_matrix(four_rooms, pi), gamma)
+    M_sa = tabular.state_action_sr(four_rooms, pi, gamma)
+    Q = tabular.first_reach_q(four_rooms, pi, goal, gamma)
+    off = np.arange(four_rooms.n_states) != goal
+    assert np.all((Q >= 0) & (Q <= 1))
+    np.testing.assert_allclose(M_sa[off, :, goal], gamma * M[goal, goal] * Q[off])
+    # one step from the goal with no slip: reached at the first step, Q = gamma^0 = 1
+    env = tabular.parse_map(SMALL)
+    Q_small = tabular.first_reach_q(env, tabular.greedy_policy(-env.shortest_path_lengths(env.goal)[env.next_state].astype(float)),
+                                    env.goal, 0.9)
+    neighbour = int(np.flatnonzero(env.shortest_path_lengths(env.goal) == 1)[0])
+    assert Q_small[neighbour].max() == pytest.approx(1.0)
