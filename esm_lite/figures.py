@@ -50,9 +50,10 @@ def steps_to(steps: np.ndarray, values: np.ndarray, level: float) -> float | Non
     return float(steps[hit[0]]) if hit.size else None
 
 
-def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None) -> None:
+def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, ylim=(0, 1.02)) -> None:
     """Median line and 25th-75th percentile band of every variant on one axis, each in the
-    colour and line style of its method (esm_lite.methods); ``notes`` adds text to a label."""
+    colour and line style of its method (esm_lite.methods); ``notes`` adds text to a label;
+    the y axis spans ``ylim`` (success rates: 0 to 1)."""
     for i, (name, (steps, values, n_seeds)) in enumerate(curves.items()):
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
@@ -63,7 +64,7 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None) -
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
     ax.set_xlim(left=0)
-    ax.set_ylim(0, 1.02)
+    ax.set_ylim(*ylim)
     ax.grid(alpha=0.3)
     longest = max((len(t) for t in ax.get_legend_handles_labels()[1]), default=0)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1 if longest > 34 else 2,
@@ -114,7 +115,9 @@ def draw_maze(ax, task: str) -> None:
     ax.set_yticks([])
 
 
-FIG2_TASK = "point-medium"
+FIG2_TASK = "point-smaze"
+"""The lite Fig. 2's maze: an S-shaped corridor that a push straight at the goal never
+solves and on which HER's median test success stays at 0 (data/RESULTS.md)."""
 
 
 def curves_on_step_grid(folder: str | Path, column: str = "test_success", points: int = 60) -> dict:
@@ -131,13 +134,13 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
     runs = {}
     for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
         rows = [read_progress(p) for p in sorted(variant.glob("seed*/progress.csv"))]
-        rows = [r for r in rows if r]
+        rows = [r for r in rows if r and column in r[0]]  # e.g. psi_rank: successor runs only
         if rows:
             runs[variant.name] = [(np.array([x["env_steps"] for x in r]), np.array([x[column] for x in r]))
                                  for r in rows]
     if not runs:
-        raise FileNotFoundError(f"no runs under {folder}/METHOD/seed*/progress.csv; train them first "
-                                "(python benchmarks/fig2.py run) or check the path")
+        raise FileNotFoundError(f"no runs with a {column} column under {folder}/METHOD/seed*/progress.csv; "
+                                "train them first (python benchmarks/fig2.py run) or check the path")
     curves = {}
     for name, seeds in runs.items():
         grid = np.linspace(max(x[0] for x, _ in seeds), min(x[-1] for x, _ in seeds), points)
@@ -154,12 +157,13 @@ def fig2_budget(folder: str | Path) -> int:
     return int(max(read_progress(p)[-1]["env_steps"] for p in Path(folder).glob("*/seed*/progress.csv")))
 
 
-def _method_panel(data, task: str, column: str, ylabel: str, title: str):
+def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: float = 1.0):
     """Median and 25-75th percentile band per method, from data/fig2/TASK/: the paper's
     comparison (baselines on UVFA, ESM on the successor critic), and, when those runs exist,
-    a second panel with every selector on the successor critic (the critic held fixed)."""
+    a second panel with every selector on the successor critic (the critic held fixed).
+    Values are divided by ``scale``."""
     folder = Path(data) / "fig2" / task
-    curves = curves_on_step_grid(folder, column)
+    curves = {m: (x, v / scale, n) for m, (x, v, n) in curves_on_step_grid(folder, column).items()}
     planned = fig2_budget(folder)
     def is_esm(m):
         return method(m) is not None and (method(m).critic, method(m).goals, method(m).variant) == ("successor", "esm", "")
@@ -194,6 +198,41 @@ def fig4(data: str | Path = DATA, task: str = FIG2_TASK):
     from the same runs as Fig. 2 (progress.csv, behavior_success per epoch)."""
     return _method_panel(data, task, "behavior_success", "behaviour-goal success rate",
                          "Fig. 4 (lite): reaching the selected behaviour goals")
+
+
+def fig2_explore(data: str | Path = DATA, task: str = FIG2_TASK):
+    """Exploration behind Fig. 2, lite: how far along the maze the training rollouts have
+    been, as the farthest map cell any achieved goal entered (its path distance from the start
+    cell, as a share of the goal cell's: 1 = the goal's cell was reached), from the same runs
+    (progress.csv, farthest_cell)."""
+    from .tasks import MazeCoverage, get_task
+
+    goal_distance = MazeCoverage(get_task(task)).goal_distance
+    return _method_panel(data, task, "farthest_cell",
+                         f"farthest cell reached / the goal's ({goal_distance} cells from the start)",
+                         "Exploration (lite): how far along the maze the training rollouts got", scale=goal_distance)
+
+
+def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-collapse"):
+    """How much psi varies over training: the effective rank of Psi over 256 buffer
+    transitions at each evaluation (progress.csv, psi_rank), for the successor-critic runs of
+    Fig. 2 (left) and, where it exists, the sweep ``data/sweeps/SWEEP/`` over the unit heads and
+    the reading of phi (right). 1: every psi points the same way."""
+    panels = [("Fig. 2 runs on the successor critic", Path(data) / "fig2" / task)]
+    if (Path(data) / "sweeps" / sweep).is_dir():
+        panels.append((f"data/sweeps/{sweep}: HER, unit heads and reading of phi", Path(data) / "sweeps" / sweep))
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False, sharey=True)
+    for ax, (name, folder) in zip(axes[0], panels):
+        curves = {m: c for m, c in curves_on_step_grid(folder, "psi_rank").items() if m.startswith("successor-")}
+        top = max(float(np.max(v)) for _, v, _ in curves.values())
+        plot_median_band(ax, curves, "effective rank of Psi (256 transitions)", ylim=(0, max(2.0, 1.1 * top)))
+        ax.axhline(1.0, color="k", lw=0.8, ls=":")
+        seeds = sorted({n for _, _, n in curves.values()})
+        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {' or '.join(map(str, seeds))} seeds; "
+                     f"budget {fig2_budget(folder):,} steps", fontsize=9)
+    fig.suptitle("How much psi varies over training (dotted: one direction)")
+    fig.tight_layout()
+    return fig
 
 
 def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: int = 40_000):
@@ -242,7 +281,8 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
     return {name: np.array([values[i].mean() for i in split]) for name, values in columns.items()}
 
 
-FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4, "maze-defaults": maze_defaults}
+FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
+           "maze-defaults": maze_defaults}
 
 
 def save(fig, path: str | Path) -> Path:

@@ -27,7 +27,7 @@ RESUMABLE_CHANGES = ("steps", "eval_every", "cycles_per_epoch", "device")
 COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavior_success",
            "critic_loss", "actor_loss", "wall_s"]
 SUCCESSOR_COLUMNS = ["psi_F_p50", "psi_rank"]  # successor runs only: median F and effective rank of Psi
-MAZE_COLUMNS = ["farthest_cell", "cells_visited"]  # mazes only: exploration so far (esm_lite.train.MazeCoverage)
+MAZE_COLUMNS = ["farthest_cell", "cells_visited"]  # mazes only: exploration so far (esm_lite.tasks.MazeCoverage)
 
 
 def invocation() -> str:

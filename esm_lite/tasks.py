@@ -231,3 +231,24 @@ def get_task(name: str) -> Task:
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of: {', '.join(TASKS)}")
     return TASKS[name]
+
+
+class MazeCoverage:
+    """How far training has explored a maze: the map cells that any achieved goal of a
+    training rollout has entered so far. ``farthest_cell``: the largest path distance from
+    the start cell among them (in cells; the goal cell's is ``goal_distance``);
+    ``cells_visited``: their share of the free cells."""
+
+    def __init__(self, task: Task):
+        self.task, self.distance = task, task.steps_from_start()
+        self.visited = np.zeros(self.distance.shape, bool)
+        self.goal_distance = int(self.distance[tuple(task.maze_cells(task.cell_xy("g"))[0])])
+
+    def add(self, achieved_goals: np.ndarray) -> None:
+        cells = self.task.maze_cells(achieved_goals)
+        self.visited[cells[:, 0], cells[:, 1]] = True
+
+    def row(self) -> dict:
+        reached = self.visited & (self.distance >= 0)
+        return {"farthest_cell": int(self.distance[reached].max()) if reached.any() else 0,
+                "cells_visited": round(float(reached.sum() / (self.distance >= 0).sum()), 4)}

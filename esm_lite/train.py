@@ -28,7 +28,7 @@ from .buffer import EpisodeBuffer
 from .config import TrainConfig
 from .goals import make_selector
 from .runs import COLUMNS, Run, git_commit, invocation, machine_info, read_progress  # noqa: F401 (re-exported)
-from .tasks import Task, get_task
+from .tasks import MazeCoverage, Task, get_task
 from .utils import set_seed
 
 TRAIN_STREAM, TEST_STREAM = 0, 1  # seed streams of environment resets
@@ -70,27 +70,6 @@ def rollout(envs, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dic
     success = task.success(ag[np.arange(E), length], goals)
     return dict(obs=obs, ag=ag, actions=actions, length=length, goals=goals, desired=desired,
                 success=success)
-
-
-class MazeCoverage:
-    """How far training has explored a maze: the map cells that any achieved goal of a
-    training rollout has entered so far. ``farthest_cell``: the largest path distance from
-    the start cell among them (in cells; the goal cell's is ``goal_distance``);
-    ``cells_visited``: their share of the free cells."""
-
-    def __init__(self, task: Task):
-        self.task, self.distance = task, task.steps_from_start()
-        self.visited = np.zeros(self.distance.shape, bool)
-        self.goal_distance = int(self.distance[tuple(task.maze_cells(task.cell_xy("g"))[0])])
-
-    def add(self, achieved_goals: np.ndarray) -> None:
-        cells = self.task.maze_cells(achieved_goals)
-        self.visited[cells[:, 0], cells[:, 1]] = True
-
-    def row(self) -> dict:
-        reached = self.visited & (self.distance >= 0)
-        return {"farthest_cell": int(self.distance[reached].max()) if reached.any() else 0,
-                "cells_visited": round(float(reached.sum() / (self.distance >= 0).sum()), 4)}
 
 
 def make_agent(config: TrainConfig, env) -> DDPG:

@@ -9,7 +9,7 @@ import pytest
 
 from esm_lite.figures import fig3
 from esm_lite.methods import method, style
-from esm_lite.runs import COLUMNS
+from esm_lite.runs import COLUMNS, MAZE_COLUMNS, SUCCESSOR_COLUMNS
 
 
 def fake_fig2_data(root, methods=("uvfa-her", "successor-esm"), seeds=3):
@@ -19,12 +19,14 @@ def fake_fig2_data(root, methods=("uvfa-her", "successor-esm"), seeds=3):
             folder = root / "fig2" / "point-medium" / name / f"seed{seed}"
             folder.mkdir(parents=True)
             steps = np.cumsum(np.full(6, 1000 + 100 * seed))
+            extra = MAZE_COLUMNS + (SUCCESSOR_COLUMNS if name.startswith("successor-") else [])
             with open(folder / "progress.csv", "w", newline="") as fh:
-                writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+                writer = csv.DictWriter(fh, fieldnames=COLUMNS + extra, extrasaction="ignore")
                 writer.writeheader()
                 for i, s in enumerate(steps):
-                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
-                                     "test_success": float(i >= 3 - m), "behavior_success": 0.5})
+                    writer.writerow({**{c: 0 for c in COLUMNS + extra}, "epoch": i + 1, "env_steps": s,
+                                     "test_success": float(i >= 3 - m), "behavior_success": 0.5,
+                                     "farthest_cell": i, "cells_visited": i / 10, "psi_rank": 1 + i / 10})
 
 
 def test_curves_are_read_on_one_step_grid(tmp_path):
@@ -40,7 +42,7 @@ def test_curves_are_read_on_one_step_grid(tmp_path):
     assert steps_to(*curves["successor-esm"][:2], 0.5) < steps_to(*curves["uvfa-her"][:2], 0.5)
 
 
-@pytest.mark.parametrize("name", ["fig2", "fig4"])
+@pytest.mark.parametrize("name", ["fig2", "fig4", "fig2-explore", "psi-rank"])
 def test_fig2_and_fig4_are_drawn_from_data(tmp_path, name):
     from esm_lite.cli import main
     fake_fig2_data(tmp_path)
@@ -123,3 +125,13 @@ def test_maze_defaults_figure_is_drawn_from_data(tmp_path):
     assert len(fig.axes) == 2 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
     with pytest.raises(FileNotFoundError, match="no runs under"):
         maze_defaults(data=tmp_path / "empty")
+
+
+def test_exploration_figure_reads_the_share_of_the_path_to_the_goal(tmp_path):
+    from esm_lite.figures import fig2_explore
+    fake_fig2_data(tmp_path)
+    fig = fig2_explore(data=tmp_path, task="point-medium")  # its goal cell is 10 cells from the start
+    line = fig.axes[0].get_lines()[0]
+    # at the last common step (6,000) the three seeds stand at farthest cells 5, 4 and 4 of 10
+    assert line.get_ydata()[-1] == pytest.approx(0.4)
+    assert "10 cells from the start" in fig.axes[0].get_ylabel()

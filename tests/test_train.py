@@ -54,8 +54,7 @@ def test_maze_run_records_how_far_it_explored(tmp_path, interrupted_run):
 
 
 def test_maze_coverage_counts_cells_along_the_path():
-    from esm_lite.tasks import get_task
-    from esm_lite.train import MazeCoverage
+    from esm_lite.tasks import MazeCoverage, get_task
 
     task = get_task("point-smaze")
     coverage = MazeCoverage(task)
