@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from esm_lite.figures import load_curves, plot_median_band, plt, save
+from esm_lite.figures import critics, load_curves, save
 from esm_lite.runs import read_progress
 from esm_lite.sweep import Sweep, first_reach
 
@@ -82,13 +82,7 @@ def report(folder: Path, steps: int) -> None:
             lo, med, hi = np.percentile(values, [25, 50, 75], axis=0)
             cells = " ".join(f"{int(s)}:{m:.2f}[{a:.2f},{b:.2f}]" for s, m, a, b in zip(x, med, lo, hi))
             print(f"{task} {variant} ({n} seeds) {cells}")
-    fig, axes = plt.subplots(1, len(curves), figsize=(5.5 * len(curves), 4), squeeze=False)
-    for ax, task in zip(axes[0], curves):
-        plot_median_band(ax, curves[task], "test success rate")
-        ax.set_title(f"{task}: median, 25-75th pct")
-    fig.suptitle(f"critic benchmark, HER, {steps:,} env steps per run")
-    fig.tight_layout()
-    print(f"\nfigure written to {save(fig, ROOT / 'figures' / 'benchmark-critics.png')}")
+    print(f"\nfigure written to {save(critics(folder=folder), ROOT / 'figures' / 'benchmark-critics.png')}")
 
 
 def main(argv=None) -> None:

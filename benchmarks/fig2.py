@@ -7,6 +7,7 @@
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
     python benchmarks/fig2.py collapse                  # where ESM's behaviour goals lie, per seed
     python benchmarks/fig2.py psi                       # how much psi varies at the end of each ESM run
+    python benchmarks/fig2.py where-u                   # where U, the candidates and the goals lie, per seed
     python benchmarks/fig2.py greedy                    # which mazes a push straight at the goal solves
 
 Runs go to data/fig2/TASK/CRITIC-GOALS/seedK/ with the task's training defaults
@@ -212,6 +213,40 @@ def psi(task: str, methods=("successor-esm",)) -> None:
                   f"{x['effective_rank']:9.2f}")
 
 
+def where_u(task: str, methods=("successor-esm",), draws: int = 5) -> None:
+    """Per seed with a checkpoint here: where Alg. 2's pieces lie on its final buffer, in map
+    cells from the start along the maze (the goal cell is MazeCoverage.goal_distance away):
+    the n sampled transitions, the diverse set U, the n_g candidates and the k_g chosen goals;
+    medians over ``draws`` selections, and the share of U in the start cell."""
+    from esm_lite.goals import successor_matching
+    from esm_lite.successor import load_run
+    from esm_lite.tasks import MazeCoverage
+
+    t = get_task(task)
+    coverage = MazeCoverage(t)
+    cells = lambda xy: coverage.distance[tuple(t.maze_cells(xy).T)]  # noqa: E731
+    print(f"{task}: map cells from the start (goal cell: {coverage.goal_distance}); medians over {draws} selections "
+          "on each run's final buffer")
+    print(f"{'method':16s} {'seed':6s} {'sampled':>8s} {'U':>6s} {'U at start':>10s} {'candidates':>10s} {'chosen':>7s}")
+    for method in methods:
+        for run in sorted((DATA / task / method).glob("seed*")):
+            if not (run / "checkpoint.pt").exists():
+                continue
+            config, agent, buffer = load_run(run)
+            parts = {"sampled": [], "U": [], "candidates": [], "chosen": []}
+            for d in range(draws):
+                x = successor_matching(buffer, agent, np.random.default_rng(d), config.n, config.k, config.n_g, config.k_g)
+                states = buffer.ag[x["ep"], x["t"]]
+                parts["sampled"].append(cells(states))
+                parts["U"].append(cells(states[x["U"]]))
+                parts["candidates"].append(cells(x["candidates"]))
+                parts["chosen"].append(cells(x["goals"]))
+            med = {k: float(np.median(np.concatenate(v))) for k, v in parts.items()}
+            at_start = float(np.mean(np.concatenate(parts["U"]) == 0))
+            print(f"{method:16s} {run.name:6s} {med['sampled']:8.0f} {med['U']:6.0f} {at_start:10.0%} "
+                  f"{med['candidates']:10.0f} {med['chosen']:7.0f}")
+
+
 def greedy(tasks=("point-umaze", "point-smaze", "point-medium", "point-large"), episodes: int = 10) -> None:
     """How often a scripted controller that always pushes straight at the desired goal (full
     force, no learning) reaches it, per maze: a maze it solves needs no exploration."""
@@ -234,7 +269,7 @@ def greedy(tasks=("point-umaze", "point-smaze", "point-medium", "point-large"), 
 def main(argv=None) -> int:
     global DATA
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("estimate", "run", "report", "collapse", "psi", "greedy"))
+    parser.add_argument("command", choices=("estimate", "run", "report", "collapse", "psi", "where-u", "greedy"))
     parser.add_argument("--task", default="point-medium")
     parser.add_argument("--steps", type=int, default=20_000, help="budget of environment steps per run")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -259,6 +294,8 @@ def main(argv=None) -> int:
         greedy()
     elif args.command == "psi":
         psi(args.task, args.methods or ("successor-esm",))
+    elif args.command == "where-u":
+        where_u(args.task, args.methods or ("successor-esm",))
     elif args.command == "collapse":
         collapse(args.task, args.methods or ("successor-esm",))
     else:

@@ -12,7 +12,7 @@ import numpy as np
 
 from esm_lite import matching
 from esm_lite.tabular import (MAPS, GridWorld, _check_gamma, goal_features, greedy_policy, gridworld,
-                              policy_transition_matrix, values)
+                              policy_transition_matrix)
 
 METHODS = ("her", "achieved", "omega", "esm")
 """The behaviour-goal selectors of Sec. V-B, in the order the figures use."""

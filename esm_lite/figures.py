@@ -18,6 +18,8 @@ from .methods import method, style
 from .runs import read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
+VARIANT_DASHES = (":", "-.", (0, (5, 1)), (0, (1, 3)), (0, (3, 1, 1, 1, 1, 1)), "-", "--")
+"""Line styles for several settings of one method in one panel (the method keeps its colour)."""
 
 
 def load_curves(folder: str | Path, column: str = "test_success") -> dict:
@@ -54,12 +56,16 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
     """Median line and 25th-75th percentile band of every variant on one axis, each in the
     colour and line style of its method (esm_lite.methods); ``notes`` adds text to a label;
     the y axis spans ``ylim`` (success rates: 0 to 1)."""
+    used = set()
     for i, (name, (steps, values, n_seeds)) in enumerate(curves.items()):
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
         look = style(name, i)
+        if (look["color"], look["linestyle"]) in used:  # settings of one method: same colour, another dash
+            look["linestyle"] = next(d for d in VARIANT_DASHES if (look["color"], d) not in used)
+        used.add((look["color"], look["linestyle"]))
         label = f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seeds)"
-        ax.plot(steps, median, look["linestyle"], color=look["color"], lw=2, label=label)
+        ax.plot(steps, median, linestyle=look["linestyle"], color=look["color"], lw=2, label=label)
         ax.fill_between(steps, lo, hi, color=look["color"], alpha=0.2)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
@@ -87,6 +93,50 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place")):
         plot_median_band(ax, curves, "test success rate")
         ax.set_title(f"{task}: median, 25-75th pct; budget {budget(curves):,} steps")
     fig.suptitle("Fig. 3 (lite): successor Q-net vs UVFA critic, HER")
+    fig.tight_layout()
+    return fig
+
+
+def critics(data: str | Path = DATA, tasks=("fetch-reach", "fetch-push"), folder: str | Path | None = None):
+    """The critic benchmark: test success of UVFA and of the successor critic (both readings
+    of phi, and raw or unit heads where stored) with HER, per task, from
+    ``data/benchmarks/critics/TASK/VARIANT/seedK/`` (benchmarks/critics.py), or ``folder/TASK/...``."""
+    folder = Path(folder) if folder is not None else Path(data) / "benchmarks" / "critics"
+    present = [t for t in tasks if (folder / t).is_dir()]
+    if not present:
+        raise FileNotFoundError(f"no critic benchmark runs under {folder}; python benchmarks/critics.py run")
+    fig, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4.2), squeeze=False)
+    for ax, task in zip(axes[0], present):
+        curves = load_curves(folder / task)
+        plot_median_band(ax, curves, "test success rate")
+        ax.set_title(f"{task}: median, 25-75th pct; budget {budget(curves):,} steps", fontsize=9)
+    fig.suptitle("Critic benchmark: UVFA and the successor Q-net, HER")
+    fig.tight_layout()
+    return fig
+
+
+def raw_heads(data: str | Path = DATA, task: str = "fetch-reach"):
+    """Why the successor critic's heads sit on the unit sphere: the critic loss (log scale)
+    and test success of psi^T phi with raw heads (unit_features=0) and with unit heads (1),
+    HER, from ``data/benchmarks/critics/TASK/successor-her_unit_features=*/``."""
+    folder = Path(data) / "benchmarks" / "critics" / task
+    names = sorted(p.name for p in folder.glob("successor-her_unit_features=*") if p.is_dir())
+    if not names:
+        raise FileNotFoundError(f"no successor-her_unit_features=* runs under {folder}; "
+                                "python -m esm_lite sweep --task fetch-reach --critic successor --goals her "
+                                f"--grid unit_features=0,1 --seeds 0 1 2 --out {folder}")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, column, label in ((axes[0], "critic_loss", "critic loss (squared TD error, per epoch)"),
+                              (axes[1], "test_success", "test success rate")):
+        curves = {n: c for n, c in load_curves(folder, column).items() if n in names}
+        top = max(float(np.max(v)) for _, v, _ in curves.values())
+        plot_median_band(ax, curves, label, ylim=(1e-4, 2 * top) if column == "critic_loss" else (0, 1.02))
+        if column == "critic_loss":
+            ax.set_yscale("log")
+        seeds = sorted({n for _, _, n in curves.values()})
+        ax.set_title(f"{task}: median, 25-75th pct; {' or '.join(map(str, seeds))} seeds; "
+                     f"budget {budget(curves):,} steps", fontsize=9)
+    fig.suptitle("psi^T phi with raw heads against unit heads (unit_features), successor critic, HER")
     fig.tight_layout()
     return fig
 
@@ -282,7 +332,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 
 FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
-           "maze-defaults": maze_defaults}
+           "maze-defaults": maze_defaults, "critics": critics, "raw-heads": raw_heads}
 
 
 def save(fig, path: str | Path) -> Path:

@@ -135,3 +135,27 @@ def test_exploration_figure_reads_the_share_of_the_path_to_the_goal(tmp_path):
     # at the last common step (6,000) the three seeds stand at farthest cells 5, 4 and 4 of 10
     assert line.get_ydata()[-1] == pytest.approx(0.4)
     assert "10 cells from the start" in fig.axes[0].get_ylabel()
+
+
+def test_raw_heads_and_critics_figures_are_drawn_from_data(tmp_path):
+    from esm_lite.figures import critics, raw_heads
+    folder = tmp_path / "benchmarks" / "critics" / "fetch-reach"
+    for variant, loss in (("successor-her_unit_features=0", 20.0), ("successor-her_unit_features=1", 0.01)):
+        for seed in range(2):
+            run = folder / variant / f"seed{seed}"
+            run.mkdir(parents=True)
+            with open(run / "progress.csv", "w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+                writer.writeheader()
+                for i, s in enumerate((500, 1000, 1500), 1):
+                    writer.writerow({c: 0 for c in COLUMNS} | {"epoch": i, "env_steps": s, "critic_loss": loss * i})
+    fig = raw_heads(data=tmp_path)
+    loss_axis = fig.axes[0]
+    assert loss_axis.get_yscale() == "log"
+    labels = [t.get_text() for t in loss_axis.get_legend().get_texts()]
+    assert any("unit_features=0" in t for t in labels) and any("unit_features=1" in t for t in labels)
+    styles = {line.get_linestyle() for line in loss_axis.get_lines()}
+    assert len(styles) == 2  # two settings of one method: one colour, two dashes
+    assert critics(data=tmp_path, tasks=("fetch-reach",)).axes
+    with pytest.raises(FileNotFoundError, match="unit_features"):
+        raw_heads(data=tmp_path / "nothing")
