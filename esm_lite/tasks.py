@@ -226,6 +226,12 @@ TASKS: dict[str, Task] = {
 }
 
 
+def make_task_env(name: str) -> gym.Env:
+    """A fresh environment of the task ``name``: a module-level function, so that a
+    subprocess (gymnasium's AsyncVectorEnv) can make it from its name alone."""
+    return get_task(name).make_env()
+
+
 def get_task(name: str) -> Task:
     """The task of this short name; an unknown name is an error listing the known ones."""
     if name not in TASKS:

@@ -18,7 +18,9 @@ import itertools
 import os
 import time
 from dataclasses import fields
+from functools import partial
 
+import gymnasium as gym
 import numpy as np
 import torch
 from tqdm.auto import tqdm
@@ -28,7 +30,7 @@ from .buffer import EpisodeBuffer
 from .config import TrainConfig
 from .goals import make_selector
 from .runs import COLUMNS, Run, git_commit, invocation, machine_info, read_progress  # noqa: F401 (re-exported)
-from .tasks import MazeCoverage, Task, get_task
+from .tasks import MazeCoverage, Task, get_task, make_task_env
 from .utils import set_seed
 
 TRAIN_STREAM, TEST_STREAM = 0, 1  # seed streams of environment resets
@@ -39,32 +41,82 @@ def reset_seed(seed: int, stream: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, stream, index]).generate_state(1)[0])
 
 
-def rollout(envs, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dict:
-    """Run one episode in each env side by side, pursuing the goals ``choose_goals(desired,
-    first_obs)`` returns. With ``rng`` the agent explores; without, it acts deterministically.
+class EnvPool:
+    """``size`` environments of one task, stepped side by side: in this process, or with
+    ``subprocesses`` each in a subprocess of its own (gymnasium's AsyncVectorEnv), so that
+    the environments step in parallel on the cores the updates leave. Both give the same
+    observations for the same reset seeds and actions."""
+
+    def __init__(self, task: Task, size: int, subprocesses: bool = False):
+        self.task, self.size = task, size
+        self.probe = task.make_env()  # spaces and time limit, read in this process
+        self.max_episode_steps = self.probe.spec.max_episode_steps
+        self.observation_space, self.action_space = self.probe.observation_space, self.probe.action_space
+        if subprocesses:
+            self.vector = gym.vector.AsyncVectorEnv([partial(make_task_env, task.name)] * size, context="spawn")
+            self.envs = None
+        else:
+            self.vector, self.envs = None, [self.probe] + [task.make_env() for _ in range(size - 1)]
+
+    def reset(self, seeds) -> dict:
+        """Reset every environment with its seed; observations as arrays (size, ...) per key."""
+        if self.vector is not None:
+            obs, _ = self.vector.reset(seed=[int(s) for s in seeds])
+            return obs
+        first = [env.reset(seed=int(s))[0] for env, s in zip(self.envs, seeds)]
+        return {k: np.stack([o[k] for o in first]) for k in first[0]}
+
+    def step(self, actions: np.ndarray, active: np.ndarray):
+        """One step of the ``active`` environments: (observations, terminated, truncated),
+        arrays over all of them; the rows of inactive ones are to be ignored (the subprocesses
+        step them too, and nothing is read from them)."""
+        if self.vector is not None:
+            obs, _, terminated, truncated, _ = self.vector.step(actions)
+            return obs, terminated, truncated
+        keys = self.observation_space.spaces
+        obs = {k: np.zeros((self.size, *space.shape), np.float64) for k, space in keys.items()}
+        terminated, truncated = np.zeros(self.size, bool), np.zeros(self.size, bool)
+        for i in np.flatnonzero(active):
+            o, _, terminated[i], truncated[i], _ = self.envs[i].step(actions[i])
+            for k in keys:
+                obs[k][i] = o[k]
+        return obs, terminated, truncated
+
+    def close(self) -> None:
+        if self.vector is not None:
+            self.vector.close()
+            self.probe.close()
+        else:
+            for env in self.envs:
+                env.close()
+
+
+def rollout(pool: EnvPool, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dict:
+    """Run one episode in each env of the pool side by side, pursuing the goals
+    ``choose_goals(desired, first_obs)`` returns. With ``rng`` the agent explores; without,
+    it acts deterministically.
 
     A rollout ends at the time limit, or, on tasks with ``end_on_success``, at the step
     its goal is reached. Success is the goal being reached at the last step.
     """
-    first = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds)]
-    desired = np.stack([o["desired_goal"] for o in first]).astype(np.float32)
-    goals = choose_goals(desired, np.stack([o["observation"] for o in first]).astype(np.float32))
-    E, T = len(envs), envs[0].spec.max_episode_steps
-    obs = np.zeros((E, T + 1, first[0]["observation"].shape[0]), np.float32)
+    first = pool.reset(seeds)
+    desired = first["desired_goal"].astype(np.float32)
+    goals = choose_goals(desired, first["observation"].astype(np.float32))
+    E, T = pool.size, pool.max_episode_steps
+    obs = np.zeros((E, T + 1, first["observation"].shape[1]), np.float32)
     ag = np.zeros((E, T + 1, desired.shape[1]), np.float32)
     actions = np.zeros((E, T, agent.act_dim), np.float32)
-    obs[:, 0] = [o["observation"] for o in first]
-    ag[:, 0] = [o["achieved_goal"] for o in first]
+    obs[:, 0], ag[:, 0] = first["observation"], first["achieved_goal"]
     length = np.full(E, T)
     active = np.ones(E, bool)
     for t in range(T):
         actions[:, t] = agent.act(obs[:, t], goals, rng)
-        for i in np.flatnonzero(active):
-            o, _, terminated, truncated, _ = envs[i].step(actions[i, t])
-            obs[i, t + 1], ag[i, t + 1] = o["observation"], o["achieved_goal"]
-            reached = task.end_on_success and task.success(ag[i, t + 1], goals[i])
-            if reached or terminated or truncated:
-                length[i], active[i] = t + 1, False
+        o, terminated, truncated = pool.step(actions[:, t], active)
+        idx = np.flatnonzero(active)
+        obs[idx, t + 1], ag[idx, t + 1] = o["observation"][idx], o["achieved_goal"][idx]
+        reached = task.success(ag[idx, t + 1], goals[idx]) if task.end_on_success else np.zeros(len(idx), bool)
+        done = idx[reached | terminated[idx] | truncated[idx]]
+        length[done], active[done] = t + 1, False
         if not active.any():
             break
     success = task.success(ag[np.arange(E), length], goals)
@@ -113,10 +165,10 @@ def epoch_ends(config: TrainConfig, cycles: int, steps: int) -> bool:
     return cycles >= config.cycles_per_epoch
 
 
-def evaluate(test_envs, task: Task, agent: DDPG, seed: int) -> float:
+def evaluate(test_pool: EnvPool, task: Task, agent: DDPG, seed: int) -> float:
     """Test success: deterministic rollouts on desired goals, the same goals every epoch."""
-    seeds = [reset_seed(seed, TEST_STREAM, i) for i in range(len(test_envs))]
-    return float(rollout(test_envs, task, agent, seeds, lambda desired, first_obs: desired)["success"].mean())
+    seeds = [reset_seed(seed, TEST_STREAM, i) for i in range(test_pool.size)]
+    return float(rollout(test_pool, task, agent, seeds, lambda desired, first_obs: desired)["success"].mean())
 
 
 def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
@@ -129,17 +181,20 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     task = get_task(config.task)
     torch.set_num_threads(config.torch_threads)
     rng = set_seed(config.seed)
-    envs = [task.make_env() for _ in range(config.episodes_per_cycle)]
-    test_envs = [task.make_env() for _ in range(config.n_test_episodes)]
-    agent = make_agent(config, envs[0])
+    # num_envs 1: the cycle's rollouts side by side in this process; N > 1: in rounds of N, each
+    # environment in a subprocess of its own
+    pool = EnvPool(task, config.num_envs if config.num_envs > 1 else config.episodes_per_cycle, config.num_envs > 1)
+    rounds = config.episodes_per_cycle // pool.size
+    test_pool = EnvPool(task, config.n_test_episodes)
+    agent = make_agent(config, pool.probe)
     selector = make_selector(config.goals, config)
-    T = envs[0].spec.max_episode_steps
+    T = pool.max_episode_steps
     capacity = config.buffer_size // T
     if not task.end_on_success:  # fixed-length episodes: no more than the budget needs
         capacity = min(capacity, -(-config.steps // T) + config.cycles_per_epoch * config.episodes_per_cycle)
     if capacity < 1:
         raise ValueError(f"--buffer-size {config.buffer_size} holds no episode of {T} steps; raise it")
-    space = envs[0].observation_space
+    space = pool.observation_space
     buffer = EpisodeBuffer(capacity, T, space["observation"].shape[0], space["desired_goal"].shape[0],
                            agent.act_dim)
     counters = {"epoch": 0, "env_steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0}
@@ -169,28 +224,31 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
             for cycle in itertools.count():
                 if epoch_ends(config, cycle, counters["env_steps"] - epoch_start):
                     break
-                seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(len(envs))]
-                choose = lambda desired, first_obs: selector.behavior_goals(  # noqa: E731
-                    desired, buffer, agent, rng, start_obs=first_obs)
-                episodes = rollout(envs, task, agent, seeds, choose, rng)
-                for i, L in enumerate(episodes["length"]):
-                    buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
-                                         episodes["actions"][i, :L], episodes["goals"][i],
-                                         episodes["desired"][i], bool(episodes["success"][i]))
-                    agent.obs_norm.update(episodes["obs"][i, : L + 1])
-                    seen = [episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]
-                    if not np.array_equal(episodes["goals"][i], episodes["desired"][i]):
-                        seen.append(episodes["desired"][i : i + 1])  # so a far desired goal is not clipped
-                    agent.goal_norm.update(np.concatenate(seen))
-                    if coverage is not None:
-                        coverage.add(episodes["ag"][i, : L + 1])
-                rollout_rows += rollout_records(counters["epoch"] + 1, counters["episodes"], episodes)
-                steps = int(episodes["length"].sum())
-                counters["env_steps"] += steps
-                counters["episodes"] += len(envs)
-                reached.extend(episodes["success"].tolist())
-                bar.update(steps)
-                for _ in range(updates_after(config, steps, counters)):
+                cycle_steps = 0
+                for _ in range(rounds):
+                    seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
+                    choose = lambda desired, first_obs: selector.behavior_goals(  # noqa: E731
+                        desired, buffer, agent, rng, start_obs=first_obs)
+                    episodes = rollout(pool, task, agent, seeds, choose, rng)
+                    for i, L in enumerate(episodes["length"]):
+                        buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
+                                             episodes["actions"][i, :L], episodes["goals"][i],
+                                             episodes["desired"][i], bool(episodes["success"][i]))
+                        agent.obs_norm.update(episodes["obs"][i, : L + 1])
+                        seen = [episodes["ag"][i, : L + 1], episodes["goals"][i : i + 1]]
+                        if not np.array_equal(episodes["goals"][i], episodes["desired"][i]):
+                            seen.append(episodes["desired"][i : i + 1])  # so a far desired goal is not clipped
+                        agent.goal_norm.update(np.concatenate(seen))
+                        if coverage is not None:
+                            coverage.add(episodes["ag"][i, : L + 1])
+                    rollout_rows += rollout_records(counters["epoch"] + 1, counters["episodes"], episodes)
+                    steps = int(episodes["length"].sum())
+                    cycle_steps += steps
+                    counters["env_steps"] += steps
+                    counters["episodes"] += pool.size
+                    reached.extend(episodes["success"].tolist())
+                    bar.update(steps)
+                for _ in range(updates_after(config, cycle_steps, counters)):
                     batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task)
                                for _ in range(agent.batches_per_update)]
                     losses.append(agent.update(*batches))
@@ -198,7 +256,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
                 if config.target_update == "cycle":
                     agent.update_targets()
             counters["epoch"] += 1
-            test_success = evaluate(test_envs, task, agent, config.seed)
+            test_success = evaluate(test_pool, task, agent, config.seed)
             counters["wall_s"] = time.perf_counter() - start
             rows.append({
                 **{k: counters[k] for k in ("epoch", "env_steps", "episodes", "updates")},
@@ -227,8 +285,8 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
         raise
     finally:
         bar.close()
-        for env in envs + test_envs:
-            env.close()
+        pool.close()
+        test_pool.close()
     run.write_config(config, counters["wall_s"], "finished")
     return run
 

@@ -83,6 +83,24 @@ def test_same_seed_same_progress(tmp_path, task):
     assert rows_without_wall_clock(a.progress_path) != rows_without_wall_clock(c.progress_path)
 
 
+@pytest.mark.parametrize("task", ["fetch-reach", "point-umaze"])
+def test_environments_in_subprocesses_give_the_same_rows(tmp_path, task):
+    kw = dict(steps=1200) if task == "point-umaze" else {}
+    here = train(tiny_config(task, **kw), tmp_path / "here", progress_bar=False)
+    apart = train(tiny_config(task, num_envs=2, **kw), tmp_path / "apart", progress_bar=False)
+    assert rows_without_wall_clock(apart.progress_path) == rows_without_wall_clock(here.progress_path)
+    assert (apart.dir / "rollouts.csv").read_text() == (here.dir / "rollouts.csv").read_text()
+
+
+def test_rounds_of_subprocess_environments(tmp_path):
+    run = train(tiny_config(episodes_per_cycle=4, num_envs=2, steps=400), tmp_path / "run", progress_bar=False)
+    rows = read_progress(run.progress_path)
+    assert [r["episodes"] for r in rows] == [4, 8]  # an epoch of one cycle: 2 rounds of 2 rollouts
+    assert [r["env_steps"] for r in rows] == [200, 400]  # of 50 steps each
+    with pytest.raises(ValueError, match="multiple of --num-envs"):
+        tiny_config(episodes_per_cycle=3, num_envs=2)
+
+
 def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, interrupted_run):
     full = train(tiny_config(steps=500), tmp_path / "full", progress_bar=False)
     interrupted_run(tiny_config(steps=500), tmp_path / "cut")
