@@ -4,7 +4,8 @@
     python benchmarks/foundation.py umaze        # point-umaze, UVFA, seeds 0-4, 40,000 steps
     python benchmarks/foundation.py umaze --critic successor   # the same with the successor Q-net
     python benchmarks/foundation.py push         # fetch-push, 300,000 steps, 1 seed (long: run with nohup)
-    python benchmarks/foundation.py throughput   # training env steps/s against env and update costs
+    python benchmarks/foundation.py throughput   # training env steps/s against env and update costs, --num-envs 1 and 2
+    python benchmarks/foundation.py race         # fetch-reach: wall-clock to 0.9, esm_lite beside SB3 TD3+HER
 
 reach, umaze and push are sweep declarations (``esm_lite.sweep.Sweep``): each prints the
 ``python -m esm_lite sweep`` command it equals, runs what is not finished into
@@ -14,6 +15,7 @@ data/benchmarks/TASK/CRITIC-her/seedK/ (continuing interrupted runs), then print
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -76,34 +78,70 @@ def update_cost(config: TrainConfig, env, n: int = 200) -> float:
     return (time.perf_counter() - start) / n
 
 
-def throughput(task_name: str = "fetch-push", steps: int = 5000) -> None:
+def throughput(task_name: str = "fetch-push", steps: int = 5000, num_envs=(1, 2)) -> None:
+    """Training env steps per second against the bare costs (env step, update), for each
+    --num-envs (1: in this process; N: N environments in subprocesses)."""
     torch.set_num_threads(1)
-    config = TrainConfig.for_task(task_name, steps=steps, seed=0)
     env = get_task(task_name).make_env()
     rate = env_step_rate(task_name)
-    cost = update_cost(config, env)
-    out = Path("/tmp") / f"esm-throughput-{task_name}-{time.time_ns()}"
-    rows = read_progress(train(config, out, progress_bar=False).progress_path)
-    wall, env_steps, updates = rows[-1]["wall_s"], rows[-1]["env_steps"], rows[-1]["updates"]
-    test_steps = len(rows) * config.n_test_episodes * env.spec.max_episode_steps
-    floor = env_steps / rate + updates * cost + test_steps / rate
-    print(f"{task_name}: random-action env rate {rate:,.0f} steps/s; bare update {cost * 1e3:.2f} ms "
-          f"({config.hidden}x{config.layers}, batch {config.batch_size})")
-    print(f"{task_name}: training {env_steps:,.0f} env steps + {updates:,.0f} updates + {test_steps:,.0f} "
-          f"evaluation steps in {wall:.1f} s = {env_steps / wall:,.0f} env steps/s")
-    print(f"{task_name}: the sum of bare costs is {floor:.1f} s; training takes {wall / floor:.2f}x that "
-          f"(1.00 = no overhead beyond stepping the env and updating)")
+    for n_envs in num_envs:
+        config = TrainConfig.for_task(task_name, steps=steps, seed=0, num_envs=n_envs)
+        cost = update_cost(config, env)
+        out = Path("/tmp") / f"esm-throughput-{task_name}-{time.time_ns()}"
+        rows = read_progress(train(config, out, progress_bar=False).progress_path)
+        wall, env_steps, updates = rows[-1]["wall_s"], rows[-1]["env_steps"], rows[-1]["updates"]
+        test_steps = len(rows) * config.n_test_episodes * env.spec.max_episode_steps
+        floor = env_steps / rate + updates * cost + test_steps / rate
+        print(f"{task_name} --num-envs {n_envs}: random-action env rate {rate:,.0f} steps/s (one env); bare update "
+              f"{cost * 1e3:.2f} ms ({config.hidden}x{config.layers}, batch {config.batch_size})")
+        print(f"  training {env_steps:,.0f} env steps + {updates:,.0f} updates + {test_steps:,.0f} "
+              f"evaluation steps in {wall:.1f} s = {env_steps / wall:,.0f} env steps/s")
+        print(f"  the sum of bare costs (one env, stepped in turn) is {floor:.1f} s; training takes {wall / floor:.2f}x that")
+
+
+def race(seeds=(0, 1, 2), num_envs=(1, 2)) -> None:
+    """Wall-clock to test success 0.9 on fetch-reach: esm_lite (UVFA, HER, task defaults) for
+    each --num-envs beside stable-baselines3's TD3+HER (benchmarks/reference.py reach), run
+    now, one after another on this machine; runs go to data/benchmarks/speed/."""
+    import reference  # benchmarks/reference.py, beside this script
+
+    out = DATA / "speed" / "fetch-reach"
+    results = {}
+    for n_envs in num_envs:
+        sweep = Sweep(str(out), dict(task="fetch-reach", critic="uvfa", steps=5000, num_envs=n_envs), seeds=tuple(seeds))
+        for job in sweep.jobs():
+            if job.out.exists():
+                shutil.rmtree(job.out)  # a race is run again, never read from an earlier session
+        print(sweep.command(), flush=True)
+        sweep.run(workers=1, progress_bar=False)
+        results[f"esm_lite --num-envs {n_envs}"] = [read_progress(j.out / "progress.csv") for j in sweep.jobs()]
+    s = reference.SETTINGS["reach"]
+    sb3_runs = []
+    for seed in seeds:
+        run = out / "sb3-td3" / f"seed{seed}"
+        reference.reference_run(s["task"], s["algo"], seed, s["steps"], s["eval_every"], s["kwargs"], run)
+        sb3_runs.append(read_progress(run / "progress.csv"))
+    results["stable-baselines3 TD3+HER"] = sb3_runs
+    print(f"fetch-reach, seeds {list(seeds)}: wall-clock (training and evaluation) to the first test success >= 0.9")
+    for name, runs in results.items():
+        times = [next((r["wall_s"] for r in rows if r["test_success"] >= 0.9), None) for rows in runs]
+        hit = [t for t in times if t is not None]
+        print(f"  {name:28s} " + " ".join("never" if t is None else f"{t:5.1f} s" for t in times)
+              + (f"   median {np.median(hit):.1f} s ({len(hit)}/{len(times)} seeds)" if hit else ""))
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("which", choices=["reach", "umaze", "push", "throughput"])
+    parser.add_argument("which", choices=["reach", "umaze", "push", "throughput", "race"])
     parser.add_argument("--task", default="fetch-push", help="task of the throughput benchmark")
     parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach, umaze and push")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 2], help="throughput and race: --num-envs values")
     args = parser.parse_args()
     if args.which == "throughput":
-        throughput(args.task)
+        throughput(args.task, num_envs=args.num_envs)
+    elif args.which == "race":
+        race(num_envs=args.num_envs)
     else:
         sweep = sweeps(args.critic)[args.which]
         print(f"the same as: {sweep.command()}")
