@@ -77,6 +77,11 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
               fontsize=8)  # below: covers no curve
 
 
+def seeds_text(curves: dict) -> str:
+    """How many seeds stand behind the curves of a panel: "10 seeds", or "3 or 10 seeds"."""
+    return " or ".join(map(str, sorted({n for _, _, n in curves.values()}))) + " seeds"
+
+
 def budget(curves: dict) -> int:
     return int(max(steps[-1] for steps, _, _ in curves.values()))
 
@@ -133,9 +138,7 @@ def raw_heads(data: str | Path = DATA, task: str = "fetch-reach"):
         plot_median_band(ax, curves, label, ylim=(1e-4, 2 * top) if column == "critic_loss" else (0, 1.02))
         if column == "critic_loss":
             ax.set_yscale("log")
-        seeds = sorted({n for _, _, n in curves.values()})
-        ax.set_title(f"{task}: median, 25-75th pct; {' or '.join(map(str, seeds))} seeds; "
-                     f"budget {budget(curves):,} steps", fontsize=9)
+        ax.set_title(f"{task}: median, 25-75th pct; {seeds_text(curves)}; budget {budget(curves):,} steps", fontsize=9)
     fig.suptitle("psi^T phi with raw heads against unit heads (unit_features), successor critic, HER")
     fig.tight_layout()
     return fig
@@ -228,8 +231,7 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
                  if curves[m][0][-1] < 0.98 * planned}
         plot_median_band(ax, {m: curves[m] for m in methods}, ylabel, notes)
         ax.set_xlabel("environment steps (from the first evaluation every seed has)")
-        seeds = sorted({curves[m][2] for m in methods})
-        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {' or '.join(map(str, seeds))} seeds per method; "
+        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {seeds_text({m: curves[m] for m in methods})} per method; "
                      f"budget {planned:,} steps per run", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
@@ -277,8 +279,7 @@ def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-c
         top = max(float(np.max(v)) for _, v, _ in curves.values())
         plot_median_band(ax, curves, "effective rank of Psi (256 transitions)", ylim=(0, max(2.0, 1.1 * top)))
         ax.axhline(1.0, color="k", lw=0.8, ls=":")
-        seeds = sorted({n for _, _, n in curves.values()})
-        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {' or '.join(map(str, seeds))} seeds; "
+        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {seeds_text(curves)}; "
                      f"budget {fig2_budget(folder):,} steps", fontsize=9)
     fig.suptitle("How much psi varies over training (dotted: one direction)")
     fig.tight_layout()
