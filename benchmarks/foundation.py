@@ -6,6 +6,7 @@
     python benchmarks/foundation.py push         # fetch-push, 300,000 steps, 1 seed (long: run with nohup)
     python benchmarks/foundation.py throughput   # training env steps/s against env and update costs, --num-envs 1 and 2
     python benchmarks/foundation.py race         # fetch-reach: wall-clock to 0.9, esm_lite beside SB3 TD3+HER
+    python benchmarks/foundation.py costs        # seconds per 1,000 env steps of training, per task and critic
 
 reach, umaze and push are sweep declarations (``esm_lite.sweep.Sweep``): each prints the
 ``python -m esm_lite sweep`` command it equals, runs what is not finished into
@@ -99,6 +100,25 @@ def throughput(task_name: str = "fetch-push", steps: int = 5000, num_envs=(1, 2)
         print(f"  the sum of bare costs (one env, stepped in turn) is {floor:.1f} s; training takes {wall / floor:.2f}x that")
 
 
+def costs(tasks=("point-smaze", "ant-umaze", "fetch-reach", "fetch-push", "fetch-pick-place", "fetch-pick-place-air"),
+          critics=("uvfa", "successor")) -> None:
+    """What 1,000 env steps of training cost per task at its defaults: env steps (random
+    actions, one env) plus the updates the defaults make per 1,000 steps (full-length rollouts)."""
+    torch.set_num_threads(1)
+    print("task                  critic     env steps/s  update ms  updates/1k steps  s per 1k steps")
+    for name in tasks:
+        env = get_task(name).make_env()
+        rate = env_step_rate(name, seconds=2.0)
+        for critic in critics:
+            config = TrainConfig.for_task(name, critic=critic)
+            per_1k = (1000 * config.updates_per_step if config.updates_per_step > 0 else
+                      1000 * config.updates_per_cycle / (config.episodes_per_cycle * env.spec.max_episode_steps))
+            cost = update_cost(config, env, n=50)
+            print(f"{name:21s} {critic:10s} {rate:11,.0f} {cost * 1e3:10.2f} {per_1k:17,.0f} "
+                  f"{1000 / rate + per_1k * cost:15.1f}")
+        env.close()
+
+
 def race(seeds=(0, 1, 2), num_envs=(1, 2)) -> None:
     """Wall-clock to test success 0.9 on fetch-reach: esm_lite (UVFA, HER, task defaults) for
     each --num-envs beside stable-baselines3's TD3+HER (benchmarks/reference.py reach), run
@@ -132,7 +152,7 @@ def race(seeds=(0, 1, 2), num_envs=(1, 2)) -> None:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("which", choices=["reach", "umaze", "push", "throughput", "race"])
+    parser.add_argument("which", choices=["reach", "umaze", "push", "throughput", "race", "costs"])
     parser.add_argument("--task", default="fetch-push", help="task of the throughput benchmark")
     parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach, umaze and push")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
@@ -142,6 +162,8 @@ if __name__ == "__main__":
         throughput(args.task, num_envs=args.num_envs)
     elif args.which == "race":
         race(num_envs=args.num_envs)
+    elif args.which == "costs":
+        costs()
     else:
         sweep = sweeps(args.critic)[args.which]
         print(f"the same as: {sweep.command()}")

@@ -77,6 +77,10 @@ class Task:
             import gymnasium_robotics
 
         gym.register_envs(gymnasium_robotics)
+        if self.env_id.startswith("ESMLite/"):
+            from . import fetch_envs
+
+            fetch_envs.register()
         return gym.make(self.env_id, **self.env_kwargs)
 
     @property
@@ -221,6 +225,10 @@ TASKS: dict[str, Task] = {
         ),
         "fetch-pick-place": _fetch(
             "FetchPickAndPlace-v4", "Fetch arm: pick a block and place it at a goal, maybe in the air",
+        ),
+        "fetch-pick-place-air": _fetch(
+            "ESMLite/FetchPickAndPlaceAir-v0",
+            "Fetch arm: pick a block and hold it at a goal 0.2-0.45 m above the table (esm_lite.fetch_envs)",
         ),
     }.items()
 }

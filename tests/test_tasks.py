@@ -50,3 +50,38 @@ def test_mazes_have_fixed_start_and_far_goal(name):
 def test_reward_shape_mismatch_is_refused():
     with pytest.raises(ValueError, match="same shape"):
         get_task("fetch-reach").compute_reward(np.zeros((4, 3)), np.zeros((4, 2)))
+
+
+def test_pick_place_air_goals_are_in_the_air_and_resets_are_seeded():
+    from gymnasium.utils.env_checker import check_env
+
+    from esm_lite.fetch_envs import AIR_HEIGHT
+
+    task = get_task("fetch-pick-place-air")
+    env = task.make_env()
+    check_env(env.unwrapped, skip_render_check=True)
+    heights = []
+    for seed in range(20):
+        first, _ = env.reset(seed=seed)
+        again, _ = env.reset(seed=seed)
+        for key in first:
+            np.testing.assert_array_equal(first[key], again[key])
+        heights.append(first["desired_goal"][2] - env.unwrapped.height_offset)
+    assert AIR_HEIGHT[0] <= min(heights) and max(heights) <= AIR_HEIGHT[1] and np.ptp(heights) > 0.1
+    # success as the environment scores it: is_success agrees with the task's 0/1 reward
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, _, _, _, info = env.step(env.action_space.sample())
+        assert bool(info["is_success"]) == bool(task.success(obs["achieved_goal"], obs["desired_goal"]))
+    env.close()
+
+
+def test_pick_place_air_trains_end_to_end(tmp_path):
+    from esm_lite.config import TrainConfig
+    from esm_lite.runs import read_progress
+    from esm_lite.train import train
+
+    config = TrainConfig.for_task("fetch-pick-place-air", steps=200, cycles_per_epoch=1, updates_per_cycle=5,
+                                  batch_size=32, hidden=16, layers=1)
+    rows = read_progress(train(config, tmp_path / "run", progress_bar=False).progress_path)
+    assert [r["env_steps"] for r in rows] == [100, 200] and all(0 <= r["test_success"] <= 1 for r in rows)
