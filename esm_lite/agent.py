@@ -276,12 +276,14 @@ class DDPG:
     def block_step(self, block: str, batch: dict) -> float:
         """One constrained step of one successor block ("psi": theta_1, "phi": theta_2) on the
         TD error of Eq. (3), its gradient clipped to norm ``grad_clip``; returns the loss."""
-        opt = {"psi": self.psi_opt, "phi": self.phi_opt}[block]
+        opt, params = {"psi": self.psi_opt, "phi": self.phi_opt}[block], self.block_parameters(block)
         loss = self.critic_loss(batch)
         for critic in self.critics:
             critic.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.block_parameters(block), self.settings.grad_clip)
+        # the gradient of this block only: the other block's backward pass is never run
+        for p, g in zip(params, torch.autograd.grad(loss, params)):
+            p.grad = g
+        torch.nn.utils.clip_grad_norm_(params, self.settings.grad_clip)
         opt.step()
         return loss.item()
 
