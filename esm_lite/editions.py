@@ -12,7 +12,8 @@ Cells are marked by cell tags (nbgrader's convention for the markers):
 
 The executed edition runs every cell of its source at teaching scale (``ESM_QUICK`` unset) with
 nbclient, keeps the outputs and figures, and records each cell's start and end (nbclient's
-timing), from which ``section_times`` gives the minutes per section.
+timing), from which ``section_times`` gives the minutes per section; those times are written
+into the markdown cell tagged ``timings`` of the source (and so of both editions).
 """
 from __future__ import annotations
 
@@ -118,6 +119,22 @@ def _time(stamp: str) -> datetime:
     return datetime.fromisoformat(stamp.replace("Z", "+00:00"))
 
 
+def timings_markdown(nb, seconds: float, machine: str) -> str:
+    """The text of a notebook's ``timings`` cell: its measured time at teaching scale per section."""
+    rows = "\n".join(f"| {heading} | {s / 60:.1f} min |" for heading, s in section_times(nb))
+    return (f"**Time at teaching scale** (measured by `python -m esm_lite notebooks executed` on {machine}, "
+            f"{time.strftime('%Y-%m-%d')}): {seconds / 60:.1f} min for the whole notebook, per section:\n\n"
+            f"| section | time |\n|---|---|\n{rows}")
+
+
+def _set_timings(nb, text: str) -> bool:
+    """Put ``text`` into the cell tagged ``timings``; False when the notebook has none."""
+    cells = [c for c in nb.cells if "timings" in tags(c)]
+    for cell in cells:
+        cell.source = text
+    return bool(cells)
+
+
 def edition_path(source: Path, edition: str) -> Path:
     if edition not in EDITIONS:
         raise ValueError(f"unknown edition {edition!r}; choose one of {', '.join(EDITIONS)}")
@@ -134,12 +151,22 @@ def build(edition: str, only=None, folder: Path = NOTEBOOKS) -> list[Path]:
         nb = nbformat.read(src, as_version=4)
         start = time.perf_counter()
         out_nb = student(nb) if edition == "student" else executed(nb, cwd=src.parent)
+        took = time.perf_counter() - start
+        if edition == "executed":  # the measured times go into the source's timings cell, and so into every edition
+            from .runs import machine_info
+
+            m = machine_info()
+            text = timings_markdown(out_nb, took, f"a {m['cpus']}-core machine ({m['platform']}, torch {m['torch']})")
+            if _set_timings(out_nb, text) and _set_timings(nb, text):
+                nbformat.write(nb, src)
+                student_path = edition_path(src, "student")
+                student_path.parent.mkdir(exist_ok=True)
+                nbformat.write(student(nb), student_path)
         path = edition_path(src, edition)
         path.parent.mkdir(exist_ok=True)
         nbformat.write(out_nb, path)
         written.append(path)
-        took = f" in {time.perf_counter() - start:.0f} s" if edition == "executed" else ""
-        print(f"wrote {path.relative_to(folder.parent)}{took}")
+        print(f"wrote {path.relative_to(folder.parent)}" + (f" in {took:.0f} s" if edition == "executed" else ""))
     return written
 
 

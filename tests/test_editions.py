@@ -59,3 +59,18 @@ def test_section_times_add_up_per_heading():
                              timed(new_code_cell("b"), 3, 10), timed(new_code_cell("c"), 10, 11),
                              new_markdown_cell("## 2. Two"), timed(new_code_cell("d"), 20, 50)])
     assert editions.section_times(nb) == [("(set-up)", 2.0), ("1. One", 8.0), ("2. Two", 30.0)]
+
+
+def test_timings_cell_gets_the_measured_times():
+    from nbformat.v4 import new_markdown_cell
+
+    cell = new_markdown_cell("not measured yet")
+    cell.metadata["tags"] = ["timings"]
+    run = new_code_cell("x")
+    run.metadata["execution"] = {"iopub.execute_input": "2026-01-01T00:00:00.000Z",
+                                 "shell.execute_reply": "2026-01-01T00:01:30.000Z"}
+    nb = new_notebook(cells=[cell, new_markdown_cell("## 1. Only"), run])
+    text = editions.timings_markdown(nb, 95.0, "a test machine")
+    assert "1.6 min for the whole notebook" in text and "| 1. Only | 1.5 min |" in text
+    assert editions._set_timings(nb, text) and nb.cells[0].source == text
+    assert not editions._set_timings(new_notebook(cells=[new_code_cell("y")]), text)
