@@ -27,7 +27,7 @@ from esm_lite.tasks import get_task
 from esm_lite.train import train
 
 OUT = Path(__file__).resolve().parents[1] / "data" / "renders"
-TASKS = ("fetch-push", "fetch-pick-place", "point-smaze", "ant-umaze")
+TASKS = ("fetch-push", "fetch-pick-place-air", "fetch-stack2", "point-smaze", "ant-umaze")
 
 
 def main() -> int:

@@ -69,6 +69,7 @@ class Task:
     description: str
     env_kwargs: dict = field(default_factory=dict)
     train_defaults: dict = field(default_factory=dict)  # per-task overrides of TrainConfig
+    goal_blocks: int = 1  # the goal is this many equal parts (blocks), each to be within delta_g
 
     def make_env(self) -> gym.Env:
         """A fresh environment. Mazes are made continuing, so that this package, not the
@@ -142,8 +143,11 @@ class Task:
                 f"achieved {achieved.shape} and desired {desired.shape} goals must have the "
                 "same shape (..., goal_dim)"
             )
-        distance = np.linalg.norm(achieved - desired, axis=-1)
-        return (distance <= self.distance_threshold).astype(np.float32)
+        if achieved.shape[-1] % self.goal_blocks:
+            raise ValueError(f"a goal of {self.name!r} has {self.goal_blocks} equal parts; got goal_dim {achieved.shape[-1]}")
+        parts = (achieved - desired).reshape(*achieved.shape[:-1], self.goal_blocks, -1)
+        distance = np.linalg.norm(parts, axis=-1)  # one distance per block
+        return (distance <= self.distance_threshold).all(axis=-1).astype(np.float32)
 
     def success(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """The success flag: the goal is within delta_g (the reward, as booleans)."""
@@ -161,13 +165,14 @@ def _maze(env_id: str, maze_map, description: str, **train_defaults) -> dict:
     )
 
 
-def _fetch(env_id: str, description: str, **train_defaults) -> dict:
+def _fetch(env_id: str, description: str, goal_blocks: int = 1, **train_defaults) -> dict:
     return dict(
         env_id=env_id,
         distance_threshold=0.05,
         end_on_success=False,
         description=description,
         train_defaults=train_defaults,
+        goal_blocks=goal_blocks,
     )
 
 
@@ -229,6 +234,11 @@ TASKS: dict[str, Task] = {
         "fetch-pick-place-air": _fetch(
             "ESMLite/FetchPickAndPlaceAir-v0",
             "Fetch arm: pick a block and hold it at a goal 0.2-0.45 m above the table (esm_lite.fetch_envs)",
+        ),
+        "fetch-stack2": _fetch(
+            "ESMLite/FetchStack2-v0",
+            "Fetch arm: two blocks, one on a table target and the other on top of it (esm_lite.fetch_envs)",
+            goal_blocks=2,
         ),
     }.items()
 }

@@ -16,7 +16,8 @@ def test_reward_matches_environment(name):
     env = task.make_env()
     obs, _ = env.reset(seed=3)
     rng = np.random.default_rng(0)
-    achieved = obs["desired_goal"] + rng.normal(scale=2 * task.distance_threshold, size=(64, obs["achieved_goal"].size))
+    spread = 2 * task.distance_threshold if task.goal_blocks == 1 else 0.6 * task.distance_threshold  # every block near
+    achieved = obs["desired_goal"] + rng.normal(scale=spread, size=(64, obs["achieved_goal"].size))
     desired = np.repeat(obs["desired_goal"][None], 64, axis=0)
     ours = task.compute_reward(achieved, desired)
     theirs = np.asarray(env.unwrapped.compute_reward(achieved, desired, {}), dtype=np.float32)
@@ -85,3 +86,38 @@ def test_pick_place_air_trains_end_to_end(tmp_path):
                                   batch_size=32, hidden=16, layers=1)
     rows = read_progress(train(config, tmp_path / "run", progress_bar=False).progress_path)
     assert [r["env_steps"] for r in rows] == [100, 200] and all(0 <= r["test_success"] <= 1 for r in rows)
+
+
+def test_stack2_goal_stacks_the_blocks_and_success_needs_both():
+    from gymnasium.utils.env_checker import check_env
+
+    from esm_lite.fetch_envs import STACK_HEIGHT
+
+    task = get_task("fetch-stack2")
+    env = task.make_env()
+    check_env(env.unwrapped, skip_render_check=True)
+    for seed in range(10):
+        obs, _ = env.reset(seed=seed)
+        again, _ = env.reset(seed=seed)
+        np.testing.assert_array_equal(obs["observation"], again["observation"])
+        lower, upper = obs["desired_goal"][:3], obs["desired_goal"][3:]
+        np.testing.assert_allclose(upper - lower, [0, 0, STACK_HEIGHT], atol=1e-9)
+        blocks = obs["achieved_goal"].reshape(2, 3)
+        assert np.linalg.norm(blocks[0, :2] - blocks[1, :2]) >= 0.1  # the blocks start apart
+    goal = obs["desired_goal"]
+    one_placed = np.concatenate([goal[:3], goal[3:] + [0.2, 0, 0]])
+    assert task.compute_reward(goal[None], goal[None])[0] == 1.0
+    assert task.compute_reward(one_placed[None], goal[None])[0] == 0.0  # one block at its target is not success
+    assert env.unwrapped.compute_reward(one_placed[None], goal[None], {})[0] == -1.0
+    env.close()
+
+
+def test_stack2_trains_end_to_end(tmp_path):
+    from esm_lite.config import TrainConfig
+    from esm_lite.runs import read_progress
+    from esm_lite.train import train
+
+    config = TrainConfig.for_task("fetch-stack2", steps=200, cycles_per_epoch=1, updates_per_cycle=5,
+                                  batch_size=32, hidden=16, layers=1)
+    rows = read_progress(train(config, tmp_path / "run", progress_bar=False).progress_path)
+    assert [r["env_steps"] for r in rows] == [100, 200]
