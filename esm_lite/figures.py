@@ -260,9 +260,9 @@ def fig2_explore(data: str | Path = DATA, task: str = FIG2_TASK):
     from .tasks import MazeCoverage, get_task
 
     goal_distance = MazeCoverage(get_task(task)).goal_distance
-    return _method_panel(data, task, "farthest_cell",
-                         f"farthest cell reached / the goal's ({goal_distance} cells from the start)",
-                         "Exploration (lite): how far along the maze the training rollouts got", scale=goal_distance)
+    return _method_panel(data, task, "farthest_cell", "farthest cell reached, share of the path to G",
+                         f"Exploration (lite): how far along the maze the training rollouts got "
+                         f"(1 = the goal's cell, {goal_distance} cells from the start)", scale=goal_distance)
 
 
 def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-collapse"):

@@ -134,7 +134,7 @@ def test_exploration_figure_reads_the_share_of_the_path_to_the_goal(tmp_path):
     line = fig.axes[0].get_lines()[0]
     # at the last common step (6,000) the three seeds stand at farthest cells 5, 4 and 4 of 10
     assert line.get_ydata()[-1] == pytest.approx(0.4)
-    assert "10 cells from the start" in fig.axes[0].get_ylabel()
+    assert "10 cells from the start" in fig._suptitle.get_text()
 
 
 def test_raw_heads_and_critics_figures_are_drawn_from_data(tmp_path):
