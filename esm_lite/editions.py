@@ -29,6 +29,18 @@ import nbformat
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 EDITIONS = ("student", "executed")
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
+NOTES = {  # what the cell tagged ``edition`` says in each edition (the source keeps its own text)
+    "student": ("**Exercises.** This is the student edition (`notebooks/student/`, built from `notebooks/` by "
+                "`python -m esm_lite notebooks student`). Each exercise cell holds a stub that raises "
+                "`NotImplementedError`: replace the `raise` line by your code and run the check cell below it. "
+                "The check compares your function with the package's on cases it builds, and switches the package's "
+                "own function off while yours runs; a wrong answer stops with a hint. An exercise you leave as a stub "
+                "is reported as not attempted, and the later cells use the package's function instead."),
+    "executed": ("**This is the reading edition** (`notebooks/executed/`): the notebook of `notebooks/` run top to "
+                 "bottom at teaching scale by `python -m esm_lite notebooks executed`, with its outputs and figures, "
+                 "to read without running. Its exercise cells hold the written-out solutions; students work in "
+                 "`notebooks/student/`."),
+}
 STUB = 'raise NotImplementedError("Exercise: write this part, then run the check cell below")'
 
 
@@ -66,10 +78,19 @@ def stub_solution(source: str, where: str = "cell") -> str:
     return "\n".join(out)
 
 
-def student(nb):
-    """The student edition of a source notebook: each ``exercise`` cell's solution is a stub;
-    every other cell is as in the source. Outputs are cleared."""
+def with_note(nb, edition: str):
+    """A copy of ``nb`` whose ``edition`` cell says which edition it is (NOTES)."""
     nb = copy.deepcopy(nb)
+    for cell in nb.cells:
+        if "edition" in tags(cell):
+            cell.source = NOTES[edition]
+    return nb
+
+
+def student(nb):
+    """The student edition of a source notebook: each ``exercise`` cell's solution is a stub,
+    the ``edition`` cell says so; every other cell is as in the source. Outputs are cleared."""
+    nb = with_note(nb, "student")
     for i, cell in enumerate(nb.cells):
         marked = cell.cell_type == "code" and any(line.strip() in (BEGIN, END) for line in cell.source.split("\n"))
         if "exercise" in tags(cell):
@@ -88,7 +109,7 @@ def executed(nb, cwd: Path = NOTEBOOKS, timeout: int = 3600):
     with its outputs; each cell's metadata holds nbclient's start and end times."""
     from nbclient import NotebookClient
 
-    nb = copy.deepcopy(nb)
+    nb = with_note(nb, "executed")
     saved = os.environ.pop("ESM_QUICK", None)
     try:
         NotebookClient(nb, timeout=timeout, kernel_name="python3", record_timing=True,
@@ -183,7 +204,7 @@ def out_of_step(folder: Path = NOTEBOOKS, which=EDITIONS) -> list[str]:
                 problems.append(f"{path.relative_to(folder.parent)} is missing")
                 continue
             have = nbformat.read(path, as_version=4)
-            want = student(nb) if edition == "student" else nb
+            want = student(nb) if edition == "student" else with_note(nb, "executed")
             if len(have.cells) != len(want.cells):
                 problems.append(f"{path.name} ({edition}): {len(have.cells)} cells, its source has {len(want.cells)}")
                 continue

@@ -25,10 +25,34 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 """
 from __future__ import annotations
 
+import contextlib
+import importlib
+from unittest import mock
+
 import numpy as np
 import torch
 
 from . import goals, matching, tabular
+
+
+@contextlib.contextmanager
+def _without(*targets: str):
+    """While the learner's function runs, the package's own answers (dotted names) raise: a
+    stub that only calls the reference is told to write the body instead."""
+    with contextlib.ExitStack() as stack:
+        for target in targets:
+            module_name, _, attr = target.rpartition(".")
+            try:
+                owner = importlib.import_module(module_name)
+            except ModuleNotFoundError:  # a class attribute: module.Class.method
+                module_name, _, cls = module_name.rpartition(".")
+                owner = getattr(importlib.import_module(module_name), cls)
+
+            def refuse(*args, _name=target, **kwargs):
+                raise AssertionError(f"your function called {_name}, the package's own answer, which the check "
+                                     "switches off while it runs yours: write the body out")
+            stack.enter_context(mock.patch.object(owner, attr, refuse))
+        yield
 
 
 def eq6_goals(agent, phi_states, psi_U, candidates, k_g: int):
@@ -65,8 +89,9 @@ def check_td_sr_update(update) -> None:
         for s, s_next in ((0, 3), (2, 2), (5, 1)):
             M = rng.random((6, 6))
             yours, want = M.copy(), M.copy()
-            update(yours, s, s_next, gamma, alpha)
             tabular.td_sr_update(want, s, s_next, gamma, alpha)
+            with _without("esm_lite.tabular.td_sr_update", "esm_lite.tabular.td_successor_representation"):
+                update(yours, s, s_next, gamma, alpha)
             assert not np.array_equal(yours, M), "M is unchanged: update the row M[s] in place (M[s] += ...)"
             _same(yours, want, f"M after the update of ({s}, {s_next}), gamma {gamma}, alpha {alpha}: "
                                "the target is e_s + gamma M(s'), and only row s moves")
@@ -75,11 +100,16 @@ def check_td_sr_update(update) -> None:
 def check_select_diverse(select) -> None:
     """``select(F, k, first)`` is the greedy max-min order: from ``first``, add argmin_j max_{u in U} F[j, u]."""
     rng = np.random.default_rng(2)
+    cases = []
     for _ in range(10):
-        F = matching.similarity_matrix(rng.normal(size=(12, 4)))
-        first, k = int(rng.integers(12)), int(rng.integers(2, 8))
+        cases.append((matching.similarity_matrix(rng.normal(size=(12, 4))), int(rng.integers(2, 8)), int(rng.integers(12))))
+    rows = rng.normal(size=(5, 3))
+    duplicates = matching.similarity_matrix(rows[[0, 1, 1, 2, 3, 3, 3, 4]])  # equal rows: ties, and F = 1 off the diagonal
+    cases += [(duplicates, 8, 0), (duplicates, 8, 5), (duplicates, 4, 2)]
+    for F, k, first in cases:
         want = matching.select_diverse(F, k, first=first)
-        yours = np.asarray(select(F, k, first))
+        with _without("esm_lite.matching.select_diverse"):
+            yours = np.asarray(select(F, k, first))
         assert yours.shape == (k,), f"U must hold k = {k} indices in selection order, got shape {yours.shape}"
         assert np.array_equal(yours, want), (f"U = {yours.tolist()}, expected {want.tolist()}: each step adds the row "
                                              "whose LARGEST similarity to U is SMALLEST, never one already in U")
@@ -90,7 +120,10 @@ def check_goal_scores(score) -> None:
     rng = np.random.default_rng(3)
     for k, n_g, d in ((4, 7, 3), (1, 5, 2), (6, 1, 4)):
         psi_U, phi_UG = rng.normal(size=(k, d)), rng.normal(size=(k, n_g, d))
-        _same(score(psi_U, phi_UG), matching.goal_scores(psi_U, phi_UG),
+        want = matching.goal_scores(psi_U, phi_UG)
+        with _without("esm_lite.matching.goal_scores", "esm_lite.matching.goal_scores_from_weights"):
+            yours = score(psi_U, phi_UG)
+        _same(yours, want,
               f"scores for k = {k}, n_g = {n_g}, d = {d}: sum over i in U and over the d features")
 
 
@@ -131,7 +164,9 @@ def check_successor_q(q_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int =
         critic = SuccessorCritic(obs_dim, goal_dim, act_dim, 32, 2, 8, unit_features=unit)
         args = torch.randn(7, obs_dim), torch.randn(7, goal_dim), torch.rand(7, act_dim), torch.randn(7, obs_dim)
         with torch.no_grad():
-            yours, want = q_fn(critic, *args), critic(*args)
+            want = critic(*args)
+            with _without("esm_lite.successor.successor_q", "esm_lite.agent.SuccessorCritic.forward"):
+                yours = q_fn(critic, *args)
         _same(torch.as_tensor(yours).detach().numpy(), want.numpy(),
               f"Q with unit_features={unit}: use critic.psi(obs, action) and critic.phi(phi_obs, goal), one Q per row")
 
@@ -141,9 +176,10 @@ def check_bootstrap_target(target_fn, obs_dim: int = 10, goal_dim: int = 3, act_
     for phi_state in ("current", "next"):
         for seed in (2, 5):
             agent, batch = toy_agent(obs_dim, goal_dim, act_dim, phi_state=phi_state), random_batch(seed, obs_dim, goal_dim, act_dim)
-            with torch.no_grad():
+            want = agent.td_target(batch).numpy()
+            with torch.no_grad(), _without("esm_lite.successor.bootstrap_target", "esm_lite.agent.DDPG.td_target"):
                 yours = torch.as_tensor(target_fn(agent, batch, phi_state)).numpy()
-            _same(yours, agent.td_target(batch).numpy(),
+            _same(yours, want,
                   f"target ({phi_state} reading): r + gamma (1 - r) psi'(s', a')^T phi'(x, g) with the TARGET nets, "
                   "a' = pi'(s', g), clipped to [0, 1]", atol=1e-5)
 
@@ -155,16 +191,24 @@ def check_block_step(step_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int
         ref.load_state_dict(yours.state_dict())
         nets = lambda agent: {"psi": agent.critic.psi_net, "phi": agent.critic.phi_net}  # noqa: E731
         before = [p.clone() for p in nets(yours)[other].parameters()]
+        opt = yours.psi_opt if block == "psi" else yours.phi_opt
+        norms, real_step = [], opt.step
+
+        def measured_step(*args, **kwargs):  # the gradient norm as the optimiser sees it
+            norms.append(float(torch.norm(torch.stack([p.grad.norm() for p in nets(yours)[block].parameters()
+                                                        if p.grad is not None]))))
+            return real_step(*args, **kwargs)
         for seed in (3, 6):  # two steps: gradients left from the first must not leak into the second
-            step_fn(yours, block, random_batch(seed, obs_dim, goal_dim, act_dim))
             ref.block_step(block, random_batch(seed, obs_dim, goal_dim, act_dim))
+            with mock.patch.object(opt, "step", measured_step), _without("esm_lite.agent.DDPG.block_step"):
+                step_fn(yours, block, random_batch(seed, obs_dim, goal_dim, act_dim))
         for p, q in zip(nets(yours)[block].parameters(), nets(ref)[block].parameters()):
             assert torch.allclose(p, q, atol=1e-6), (f"{block}: parameters differ from DDPG.block_step: clear the "
                                                      "gradients, back-propagate, clip this block's norm, step its optimiser")
         assert all(torch.equal(p, b) for p, b in zip(nets(yours)[other].parameters(), before)), \
             f"the {block} step moved {other}: step only the {block} block's optimiser"
-        norm = torch.norm(torch.stack([p.grad.norm() for p in nets(yours)[block].parameters()]))
-        assert norm <= 0.05 * (1 + 1e-5), f"gradient norm {norm:.3f} exceeds the bound grad_clip = 0.05"
+        assert len(norms) == 2, f"each call must step the {block} block's optimiser once; it stepped {len(norms)} times in 2 calls"
+        assert max(norms) <= 0.05 * (1 + 1e-5), f"gradient norm {max(norms):.3f} exceeds the bound grad_clip = 0.05"
 
 
 # ----- notebook 03 ----------------------------------------------------------------
@@ -180,8 +224,10 @@ def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int
         psi_U = agent.critic.psi(o, agent.tensor(buffer.actions[ep, t])).cpu().numpy()
     for n_g, kg in ((40, k_g), (12, 3), (8, 8)):
         candidates = buffer.sample_achieved_goals(n_g, rng)
-        scores, chosen = solution(agent, phi_states, psi_U, candidates, kg)
         want, want_chosen = eq6_goals(agent, phi_states, psi_U, candidates, kg)
+        with _without("esm_lite.goals.eq6_scores", "esm_lite.goals.successor_matching", "esm_lite.exercises.eq6_goals",
+                      "esm_lite.matching.goal_scores"):
+            scores, chosen = solution(agent, phi_states, psi_U, candidates, kg)
         _same(scores, want, f"Eq. (6) scores of {n_g} candidates: sum over i in U of psi_i . phi(s_i, g_j), "
                             "phi on normalised inputs", atol=1e-4)
         assert np.array_equal(np.asarray(chosen), want_chosen), \
@@ -199,6 +245,7 @@ def check_lowest_density_achievable(pick, extra_cases=()) -> None:
     cases.append((log_density, q, float(np.sort(q)[-3])))      # q >= cutoff keeps it
     for log_density, q_values, cutoff in cases:
         want = goals.lowest_density_achievable(log_density, q_values, cutoff)
-        yours = pick(log_density, q_values, cutoff)
+        with _without("esm_lite.goals.lowest_density_achievable"):
+            yours = pick(log_density, q_values, cutoff)
         assert yours == want, (f"at cutoff {cutoff:.3f} you picked {yours}, expected {want}: the LOWEST density among "
                                "q >= cutoff; when none clears it, the highest q")

@@ -46,6 +46,16 @@ def test_every_source_notebook_has_tagged_exercises_and_checks():
         assert exercise and len(exercise) == len(check), f"{path.name}: {len(exercise)} exercise cells, {len(check)} checks"
         assert all(e < c for e, c in zip(exercise, check)), f"{path.name}: each check follows its exercise"
         assert all("exercises.attempt(" in cells[i].source for i in check), f"{path.name}: a check cell calls exercises.attempt"
+        assert [c for c in cells if "edition" in editions.tags(c)], f"{path.name}: a cell tagged 'edition' says which edition"
+        assert [c for c in cells if "timings" in editions.tags(c)], f"{path.name}: a cell tagged 'timings' holds its times"
+
+
+def test_each_edition_says_what_it_is():
+    path = editions.sources()[0]
+    nb = nbformat.read(path, as_version=4)
+    for edition, built in (("student", editions.student(nb)), ("executed", editions.with_note(nb, "executed"))):
+        notes = [c.source for c in built.cells if "edition" in editions.tags(c)]
+        assert notes == [editions.NOTES[edition]]
 
 
 def test_section_times_add_up_per_heading():

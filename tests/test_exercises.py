@@ -191,7 +191,8 @@ def maze_agent_and_buffer():
 def test_eq6_goals_check(maze_agent_and_buffer):
     agent, buffer = maze_agent_and_buffer
     exercises.check_eq6_goals(solution("03", "my_eq6_goals"), agent, buffer)
-    exercises.check_eq6_goals(exercises.eq6_goals, agent, buffer)
+    with pytest.raises(AssertionError, match="switches off"):  # handing back the package's answer is no answer
+        exercises.check_eq6_goals(exercises.eq6_goals, agent, buffer)
 
     def lowest_first(agent, phi_states, psi_U, candidates, k_g):
         scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
@@ -232,6 +233,38 @@ def test_lowest_density_check():
 
     for wrong in (highest_density, strict_cutoff, ignores_cutoff, wrong_fallback):
         fails(exercises.check_lowest_density_achievable, wrong)
+
+
+@pytest.mark.parametrize("check, reference", [
+    (exercises.check_td_sr_update, lambda *a: exercises.tabular.td_sr_update(*a)),
+    (exercises.check_select_diverse, lambda F, k, first: exercises.matching.select_diverse(F, k, first=first)),
+    (exercises.check_goal_scores, lambda *a: exercises.matching.goal_scores(*a)),
+    (exercises.check_successor_q, lambda critic, *a: critic(*a)),
+    (exercises.check_bootstrap_target, lambda agent, batch, phi_state: agent.td_target(batch)),
+    (exercises.check_block_step, lambda agent, block, batch: agent.block_step(block, batch)),
+    (exercises.check_lowest_density_achievable, lambda *a: goals.lowest_density_achievable(*a)),
+], ids=["td", "select", "scores", "q", "target", "block", "pick"])
+def test_a_stub_that_calls_the_package_is_refused(check, reference):
+    with pytest.raises(AssertionError, match="switches off"):
+        check(reference)
+
+
+def test_a_block_step_that_clears_its_gradients_afterwards_passes():
+    def tidy(agent, block, batch):
+        solution("02", "my_block_step")(agent, block, batch)
+        agent.critic.zero_grad(set_to_none=True)
+    exercises.check_block_step(tidy)
+
+
+def test_select_diverse_check_catches_members_picked_again():
+    def never_excludes(F, k, first):
+        chosen, closest = [first], np.array(F[first], float)
+        for _ in range(k - 1):
+            nxt = int(np.argmin(closest))
+            chosen.append(nxt)
+            closest = np.maximum(closest, F[nxt])
+        return np.array(chosen)
+    fails(exercises.check_select_diverse, never_excludes)
 
 
 # ----- the student edition's stubs ---------------------------------------------------
