@@ -88,6 +88,11 @@ class EpisodeBuffer:
             "t": t,
         }
 
+    def goal_moved(self, threshold: float) -> np.ndarray:
+        """Per stored episode: whether its achieved goal ever got farther than ``threshold``
+        from where it started (``goal_moved``); on Fetch push, whether the block moved."""
+        return goal_moved(self.ag[: self.n_stored], self.length[: self.n_stored], threshold)
+
     def sample_achieved_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """n achieved goals phi_o(s) drawn uniformly over the stored states (the next state of
         a uniformly drawn transition)."""
@@ -105,3 +110,15 @@ class EpisodeBuffer:
         for k, v in state["arrays"].items():
             getattr(self, k)[:n] = v
         self.n_stored, self.n_added = n, state["n_added"]
+
+
+def goal_moved(ag: np.ndarray, length: np.ndarray, threshold: float) -> np.ndarray:
+    """(E,) bool: whether episode i's achieved goals ag[i, 1 .. length[i]] ever lie farther than
+    ``threshold`` from ag[i, 0] (rows past an episode's length are padding and are not read);
+    ``ag`` is (E, T + 1, goal_dim)."""
+    ag, length = np.asarray(ag, dtype=float), np.asarray(length)
+    if ag.ndim != 3 or length.shape != ag.shape[:1]:
+        raise ValueError(f"ag must be (E, T + 1, goal_dim) and length (E,); got {ag.shape} and {length.shape}")
+    distance = np.linalg.norm(ag - ag[:, :1], axis=-1)  # (E, T + 1)
+    inside = np.arange(ag.shape[1])[None] <= length[:, None]
+    return ((distance > threshold) & inside).any(axis=1)

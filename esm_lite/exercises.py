@@ -22,6 +22,8 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 02 | one constrained block step | ``check_block_step`` | ``DDPG.block_step`` |
 | 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
 | 03 | OMEGA's low-density pick | ``check_lowest_density_achievable`` | ``goals.lowest_density_achievable`` |
+| 04 | did the block move? | ``check_goal_moved`` | ``buffer.goal_moved`` |
+| 04 | HER's future step | ``check_future_steps`` | ``EpisodeBuffer.future_steps`` |
 """
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ from unittest import mock
 import numpy as np
 import torch
 
+from . import buffer as replay
 from . import goals, matching, tabular
 
 
@@ -249,3 +252,50 @@ def check_lowest_density_achievable(pick, extra_cases=()) -> None:
             yours = pick(log_density, q_values, cutoff)
         assert yours == want, (f"at cutoff {cutoff:.3f} you picked {yours}, expected {want}: the LOWEST density among "
                                "q >= cutoff; when none clears it, the highest q")
+
+
+# ----- notebook 04 ----------------------------------------------------------------
+
+def check_goal_moved(moved) -> None:
+    """``moved(ag, length, threshold)`` (E, T + 1, d), (E,) -> (E,) bool: the achieved goal left
+    its start by more than ``threshold`` at some step up to the episode's length."""
+    rng = np.random.default_rng(5)
+    E, T, d = 9, 12, 3
+    ag = np.repeat(rng.uniform(1.0, 1.5, (E, 1, d)), T + 1, axis=1)
+    length = np.array([12, 12, 12, 12, 6, 6, 12, 3, 12])
+    ag[1, 5] += [0.2, 0.0, 0.0]                  # moved away and came back: moved
+    ag[2, 8:] += [0.0, 0.08, 0.0]                # moved and stayed
+    ag[3] = 1.0
+    ag[3, 4:, 2] += 0.0625                       # exactly the threshold (exact in binary): not farther than it
+    ag[4, 7:] += [0.3, 0.0, 0.0]                 # past its length (padding): not moved
+    ag[5, 6] += [0.0, 0.07, 0.0]                 # at its last step: moved
+    ag[6, 1:] += rng.normal(scale=0.001, size=(T, d))  # jitter: not moved
+    ag[7, 4:] = 0.0                              # zero padding past a short episode: not read
+    for threshold in (0.0625,):
+        want = replay.goal_moved(ag, length, threshold)
+        with _without("esm_lite.buffer.goal_moved", "esm_lite.buffer.EpisodeBuffer.goal_moved"):
+            yours = np.asarray(moved(ag.copy(), length.copy(), threshold))
+        assert yours.shape == want.shape, f"one answer per episode: shape {yours.shape}, expected {want.shape}"
+        wrong = np.flatnonzero(yours.astype(bool) != want)
+        assert not wrong.size, (f"episodes {wrong.tolist()} differ (expected {want.astype(int).tolist()}): moved means "
+                                "farther than the threshold from step 0 at ANY step 1 .. length, and nothing past it")
+
+
+def check_future_steps(future, draws: int = 4000) -> None:
+    """``future(t, length, rng)`` (B,), (B,) -> (B,) ints: HER's future step, uniform in [t + 1, length]."""
+    rng = np.random.default_rng(6)
+    t = np.array([0, 3, 9, 4, 0])
+    length = np.array([5, 6, 10, 5, 1])
+    with _without("esm_lite.buffer.EpisodeBuffer.future_steps"):
+        j = np.stack([np.asarray(future(t, length, rng)) for _ in range(draws)])  # (draws, B)
+    assert j.shape == (draws, len(t)), f"one future step per transition: shape {j.shape[1:]}, expected ({len(t)},)"
+    assert np.issubdtype(j.dtype, np.integer), f"steps are integers, got {j.dtype}"
+    low, high = t + 1, length
+    outside = (j < low) | (j > high)
+    assert not outside.any(), ("a future step lies outside [t + 1, length]: t itself is not in the future, "
+                               "and the achieved goal after the last action, ag[length], is")
+    for b in range(len(t)):
+        counts = np.bincount(j[:, b] - low[b], minlength=high[b] - low[b] + 1)
+        expected = draws / len(counts)
+        assert counts.min() > 0.8 * expected and counts.max() < 1.2 * expected, \
+            f"transition t={t[b]}, length {length[b]}: steps {low[b]}..{high[b]} drawn {counts.tolist()} times, not uniformly"

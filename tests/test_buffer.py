@@ -78,3 +78,16 @@ def test_normalizer_matches_numpy():
     expected = np.clip((x - x.mean(0)) / x.std(0), -5, 5)
     np.testing.assert_allclose(norm.normalize(x), expected, atol=1e-5)
     assert np.abs(norm.normalize(x * 100)).max() == pytest.approx(5.0)
+
+
+def test_goal_moved_reads_each_episode_up_to_its_length():
+    from esm_lite.buffer import EpisodeBuffer
+
+    buffer = EpisodeBuffer(3, 4, 2, 2, 1)
+    still = np.zeros((5, 2))
+    moved = still.copy()
+    moved[2] = [0.3, 0.0]
+    short = np.zeros((3, 2))
+    for ag, L in ((still, 4), (moved, 4), (short, 2)):
+        buffer.store_episode(np.zeros((L + 1, 2)), ag[: L + 1], np.zeros((L, 1)), ag[-1], ag[-1], False)
+    assert buffer.goal_moved(0.1).tolist() == [False, True, False]

@@ -267,12 +267,46 @@ def test_select_diverse_check_catches_members_picked_again():
     fails(exercises.check_select_diverse, never_excludes)
 
 
+# ----- notebook 04 -----------------------------------------------------------------
+
+def test_goal_moved_check():
+    exercises.check_goal_moved(solution("04", "my_goal_moved"))
+
+    def whole_padding(ag, length, threshold):  # reads the padding past each episode's length
+        return (np.linalg.norm(ag - ag[:, :1], axis=-1) > threshold).any(axis=1)
+
+    def last_step_only(ag, length, threshold):  # a block that moved and came back counts as not moved
+        return np.linalg.norm(ag[np.arange(len(ag)), length] - ag[:, 0], axis=-1) > threshold
+
+    def at_least(ag, length, threshold):  # >= instead of >
+        inside = np.arange(ag.shape[1])[None] <= length[:, None]
+        return ((np.linalg.norm(ag - ag[:, :1], axis=-1) >= threshold) & inside).any(axis=1)
+
+    def one_short(ag, length, threshold):  # misses the last step of each episode
+        inside = np.arange(ag.shape[1])[None] < length[:, None]
+        return ((np.linalg.norm(ag - ag[:, :1], axis=-1) > threshold) & inside).any(axis=1)
+
+    for wrong in (whole_padding, last_step_only, at_least, one_short):
+        fails(exercises.check_goal_moved, wrong)
+    fails(exercises.check_goal_moved, lambda ag, length, threshold: exercises.replay.goal_moved(ag, length, threshold))
+
+
+def test_future_steps_check():
+    exercises.check_future_steps(solution("04", "my_future_steps"))
+    for wrong in (lambda t, L, rng: t + np.floor(rng.random(len(t)) * (L - t + 1)).astype(int),   # may return t itself
+                  lambda t, L, rng: t + 1 + np.floor(rng.random(len(t)) * (L - t - 1)).astype(int),  # never the last step
+                  lambda t, L, rng: np.asarray(L),                                                   # "final", not "future"
+                  lambda t, L, rng: t + 1 + np.floor(rng.random(len(t)) ** 2 * (L - t)).astype(int)):  # not uniform
+        fails(exercises.check_future_steps, wrong)
+
+
 # ----- the student edition's stubs ---------------------------------------------------
 
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
                                             ("01", "my_goal_scores"), ("02", "my_successor_q"),
                                             ("02", "my_bootstrap_target"), ("02", "my_block_step"),
-                                            ("03", "my_eq6_goals"), ("03", "my_lowest_density_achievable")])
+                                            ("03", "my_eq6_goals"), ("03", "my_lowest_density_achievable"),
+                                            ("04", "my_goal_moved"), ("04", "my_future_steps")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
     fn = stub(notebook, name)
     assert editions.BEGIN not in inspect_source(notebook, name, student=True)
