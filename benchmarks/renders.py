@@ -4,7 +4,7 @@
 
 Writes data/renders/tasks.png (each task at reset seed 0: the Fetch scene from the front
 and above, the mazes straight from above), data/renders/fetch-reach-trained.png (a strip of
-one test episode of a UVFA+HER agent trained here for 5,000 env steps, seed 0) and
+one deterministic episode, from reset seed 10,000, of a UVFA+HER agent trained here for 5,000 env steps, seed 0) and
 data/renders/provenance.json (command, commit, machine, backend, wall-clock).
 """
 from __future__ import annotations
@@ -53,7 +53,7 @@ def main() -> int:
     policy = lambda obs: agent.act(obs["observation"][None], obs["desired_goal"][None])[0]  # noqa: E731
     frames = render.episode("fetch-reach", policy, seed=10_000, every=5)
     fig = render.strip(frames, "fetch-reach: a UVFA+HER agent trained here for 5,000 env steps (seed 0), "
-                               "one deterministic test episode; red: the desired goal")
+                               "one deterministic episode from reset seed 10,000; red: the desired goal")
     fig.savefig(OUT / "fetch-reach-trained.png", dpi=100)
     plt.close(fig)
     record = {"command": invocation(), "commit": git_commit(), "machine": machine_info(),

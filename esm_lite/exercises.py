@@ -260,9 +260,13 @@ def check_goal_moved(moved) -> None:
     """``moved(ag, length, threshold)`` (E, T + 1, d), (E,) -> (E,) bool: the achieved goal left
     its start by more than ``threshold`` at some step up to the episode's length."""
     rng = np.random.default_rng(5)
-    E, T, d = 9, 12, 3
+    E, T, d = 13, 12, 3
     ag = np.repeat(rng.uniform(1.0, 1.5, (E, 1, d)), T + 1, axis=1)
-    length = np.array([12, 12, 12, 12, 6, 6, 12, 3, 12])
+    length = np.array([12, 12, 12, 12, 6, 6, 12, 3, 12, 12, 12, 12, 12])
+    ag[9, 1:] += np.arange(1, T + 1)[:, None] * [0.01, 0.0, 0.0]  # a slow drift, 0.01 a step: moved by step 7
+    ag[10, 3:] += [0.05, 0.05, 0.0]              # diagonal: 0.071 in all, no coordinate over 0.0625: moved
+    ag[11, 3:] += [0.03, 0.03, 0.03]             # 0.052 in all (0.09 summed over coordinates): not moved
+    ag[12, 3:] += [0.0, 0.0, 0.1]                # straight up: moved
     ag[1, 5] += [0.2, 0.0, 0.0]                  # moved away and came back: moved
     ag[2, 8:] += [0.0, 0.08, 0.0]                # moved and stayed
     ag[3] = 1.0
@@ -278,7 +282,8 @@ def check_goal_moved(moved) -> None:
         assert yours.shape == want.shape, f"one answer per episode: shape {yours.shape}, expected {want.shape}"
         wrong = np.flatnonzero(yours.astype(bool) != want)
         assert not wrong.size, (f"episodes {wrong.tolist()} differ (expected {want.astype(int).tolist()}): moved means "
-                                "farther than the threshold from step 0 at ANY step 1 .. length, and nothing past it")
+                                "farther than the threshold (straight-line distance) from step 0 at ANY step 1 .. length, "
+                                "and nothing past it")
 
 
 def check_future_steps(future, draws: int = 4000) -> None:

@@ -12,6 +12,7 @@ Fetch model and classes (no new physics):
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 from pathlib import Path
@@ -65,9 +66,13 @@ def _stack2_xml() -> str:
     xml = xml.replace("\t\t<light ", second + "\t\t<light ", 1)
     if "object1:joint" not in xml or str(assets) not in xml:
         raise RuntimeError("gymnasium-robotics' pick_and_place.xml has changed; fetch-stack2 cannot be built from it")
-    path = Path(tempfile.gettempdir()) / f"esm_lite_fetch_stack2_{os.getuid()}.xml"
-    if not path.exists() or path.read_text() != xml:
-        path.write_text(xml)
+    digest = hashlib.sha1(xml.encode()).hexdigest()[:12]  # a file per content: never rewritten under a reader
+    path = Path(tempfile.gettempdir()) / f"esm_lite_fetch_stack2_{digest}.xml"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".xml")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(xml)
+        os.replace(tmp, path)  # atomic: workers starting together see the whole file or none
     return str(path)
 
 

@@ -1,4 +1,4 @@
-"""Frames of the tasks, rendered offscreen with MuJoCo (notebooks 02-04 show the stored PNGs).
+"""Frames of the tasks, rendered offscreen with MuJoCo (notebook 04 shows the stored PNGs).
 
 Rendering needs an OpenGL backend without a display: ``MUJOCO_GL=osmesa`` (Debian:
 ``apt-get install libosmesa6``; measured here) or ``MUJOCO_GL=egl`` where a GPU driver
@@ -37,7 +37,9 @@ def frame(env, task: str, width: int = 320, height: int = 240, renderer=None) ->
 
     t, inner = get_task(task), env.unwrapped
     model, data = inner.model, inner.data
-    renderer = renderer or _renderer(model, width, height)
+    if renderer is None:  # a renderer of its own, closed again (its GL context freed)
+        with _renderer(model, width, height) as own:
+            return frame(env, task, width, height, own)
     camera = mujoco.MjvCamera()
     maze_map = t.env_kwargs.get("maze_map")
     if maze_map is not None:  # the whole maze from above
@@ -55,20 +57,20 @@ def frame(env, task: str, width: int = 320, height: int = 240, renderer=None) ->
 
 def episode(task: str, policy, seed: int = 0, every: int = 10, width: int = 320, height: int = 240) -> list:
     """Frames of one episode of ``task`` from reset ``seed``, every ``every`` steps and the last;
-    ``policy(obs_dict) -> action``. Returns [(step, image, success so far)]."""
+    ``policy(obs_dict) -> action``. Returns [(step, image, whether the goal is reached at that step)]."""
     t = get_task(task)
     env = t.make_env()
     obs, _ = env.reset(seed=seed)
-    renderer = _renderer(env.unwrapped.model, width, height)
-    frames = [(0, frame(env, task, width, height, renderer), False)]
-    T = env.spec.max_episode_steps
-    for step in range(1, T + 1):
-        obs, *_ = env.step(policy(obs))
-        done = bool(t.success(obs["achieved_goal"], obs["desired_goal"]))
-        if step % every == 0 or step == T or (done and t.end_on_success):
-            frames.append((step, frame(env, task, width, height, renderer), done))
-        if done and t.end_on_success:
-            break
+    with _renderer(env.unwrapped.model, width, height) as renderer:
+        frames = [(0, frame(env, task, width, height, renderer), False)]
+        T = env.spec.max_episode_steps
+        for step in range(1, T + 1):
+            obs, *_ = env.step(policy(obs))
+            done = bool(t.success(obs["achieved_goal"], obs["desired_goal"]))
+            if step % every == 0 or step == T or (done and t.end_on_success):
+                frames.append((step, frame(env, task, width, height, renderer), done))
+            if done and t.end_on_success:
+                break
     env.close()
     return frames
 

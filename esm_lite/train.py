@@ -183,17 +183,29 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     rng = set_seed(config.seed)
     # num_envs 1: the cycle's rollouts side by side in this process; N > 1: in rounds of N, each
     # environment in a subprocess of its own
-    pool = EnvPool(task, config.num_envs if config.num_envs > 1 else config.episodes_per_cycle, config.num_envs > 1)
-    rounds = config.episodes_per_cycle // pool.size
-    test_pool = EnvPool(task, config.n_test_episodes)
-    agent = make_agent(config, pool.probe)
-    selector = make_selector(config.goals, config)
-    T = pool.max_episode_steps
+    probe = task.make_env()  # the time limit, before any subprocess is started
+    T = probe.spec.max_episode_steps
+    probe.close()
     capacity = config.buffer_size // T
     if not task.end_on_success:  # fixed-length episodes: no more than the budget needs
         capacity = min(capacity, -(-config.steps // T) + config.cycles_per_epoch * config.episodes_per_cycle)
     if capacity < 1:
         raise ValueError(f"--buffer-size {config.buffer_size} holds no episode of {T} steps; raise it")
+    pool = EnvPool(task, config.num_envs if config.num_envs > 1 else config.episodes_per_cycle, config.num_envs > 1)
+    rounds = config.episodes_per_cycle // pool.size
+    test_pool = EnvPool(task, config.n_test_episodes)
+    try:
+        return _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, resume, progress_bar)
+    finally:
+        pool.close()
+        test_pool.close()
+
+
+def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, resume, progress_bar) -> Run:
+    """The body of ``train``, with its environment pools made (and closed by ``train``)."""
+    agent = make_agent(config, pool.probe)
+    selector = make_selector(config.goals, config)
+    T = pool.max_episode_steps
     space = pool.observation_space
     buffer = EpisodeBuffer(capacity, T, space["observation"].shape[0], space["desired_goal"].shape[0],
                            agent.act_dim)
@@ -285,8 +297,6 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
         raise
     finally:
         bar.close()
-        pool.close()
-        test_pool.close()
     run.write_config(config, counters["wall_s"], "finished")
     return run
 

@@ -286,7 +286,23 @@ def test_goal_moved_check():
         inside = np.arange(ag.shape[1])[None] < length[:, None]
         return ((np.linalg.norm(ag - ag[:, :1], axis=-1) > threshold) & inside).any(axis=1)
 
-    for wrong in (whole_padding, last_step_only, at_least, one_short):
+    def step_to_step(ag, length, threshold):  # each step against the one before, not against step 0
+        inside = np.arange(1, ag.shape[1])[None] <= length[:, None]
+        return ((np.linalg.norm(np.diff(ag, axis=1), axis=-1) > threshold) & inside).any(axis=1)
+
+    def per_coordinate(ag, length, threshold):  # any coordinate over the threshold, not the distance
+        inside = np.arange(ag.shape[1])[None] <= length[:, None]
+        return (((np.abs(ag - ag[:, :1]) > threshold).any(axis=-1)) & inside).any(axis=1)
+
+    def l1(ag, length, threshold):
+        inside = np.arange(ag.shape[1])[None] <= length[:, None]
+        return ((np.abs(ag - ag[:, :1]).sum(axis=-1) > threshold) & inside).any(axis=1)
+
+    def xy_only(ag, length, threshold):
+        inside = np.arange(ag.shape[1])[None] <= length[:, None]
+        return ((np.linalg.norm((ag - ag[:, :1])[..., :2], axis=-1) > threshold) & inside).any(axis=1)
+
+    for wrong in (whole_padding, last_step_only, at_least, one_short, step_to_step, per_coordinate, l1, xy_only):
         fails(exercises.check_goal_moved, wrong)
     fails(exercises.check_goal_moved, lambda ag, length, threshold: exercises.replay.goal_moved(ag, length, threshold))
 

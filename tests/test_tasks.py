@@ -99,7 +99,8 @@ def test_stack2_goal_stacks_the_blocks_and_success_needs_both():
     for seed in range(10):
         obs, _ = env.reset(seed=seed)
         again, _ = env.reset(seed=seed)
-        np.testing.assert_array_equal(obs["observation"], again["observation"])
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], again[key])
         lower, upper = obs["desired_goal"][:3], obs["desired_goal"][3:]
         np.testing.assert_allclose(upper - lower, [0, 0, STACK_HEIGHT], atol=1e-9)
         blocks = obs["achieved_goal"].reshape(2, 3)

@@ -85,11 +85,16 @@ def test_same_seed_same_progress(tmp_path, task):
 
 @pytest.mark.parametrize("task", ["fetch-reach", "point-umaze"])
 def test_environments_in_subprocesses_give_the_same_rows(tmp_path, task):
-    kw = dict(steps=1200) if task == "point-umaze" else {}
+    # on the maze, ACHIEVED's goals after a 2-episode warm-up end rollouts early: the inactive-env path runs
+    kw = dict(steps=1500, goals="achieved", selector_warmup=2) if task == "point-umaze" else {}
     here = train(tiny_config(task, **kw), tmp_path / "here", progress_bar=False)
     apart = train(tiny_config(task, num_envs=2, **kw), tmp_path / "apart", progress_bar=False)
     assert rows_without_wall_clock(apart.progress_path) == rows_without_wall_clock(here.progress_path)
     assert (apart.dir / "rollouts.csv").read_text() == (here.dir / "rollouts.csv").read_text()
+    if task == "point-umaze":
+        with open(here.rollouts_path) as fh:
+            lengths = [int(r["length"]) for r in csv.DictReader(fh)]
+        assert min(lengths) < max(lengths)  # some rollouts ended at their goal, others ran on
 
 
 def test_rounds_of_subprocess_environments(tmp_path):
