@@ -18,8 +18,8 @@ from .methods import method, style
 from .runs import read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-VARIANT_DASHES = (":", "-.", (0, (5, 1)), (0, (1, 3)), (0, (3, 1, 1, 1, 1, 1)), "-", "--")
-"""Line styles for several settings of one method in one panel (the method keeps its colour)."""
+VARIANT_LOOKS = (("-.", "s"), ("--", "^"), ((0, (8, 2, 1, 2)), "D"), ("-", "v"), (":", "x"), ((0, (1, 1)), "*"))
+"""Line style and marker for several settings of one method in one panel (the method keeps its colour)."""
 
 
 def load_curves(folder: str | Path, column: str = "test_success") -> dict:
@@ -61,11 +61,13 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
         look = style(name, i)
-        if (look["color"], look["linestyle"]) in used:  # settings of one method: same colour, another dash
-            look["linestyle"] = next(d for d in VARIANT_DASHES if (look["color"], d) not in used)
+        marker = None
+        if (look["color"], look["linestyle"]) in used:  # settings of one method: same colour, another dash and marker
+            look["linestyle"], marker = next((d, mk) for d, mk in VARIANT_LOOKS if (look["color"], d) not in used)
         used.add((look["color"], look["linestyle"]))
         label = f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seeds)"
-        ax.plot(steps, median, linestyle=look["linestyle"], color=look["color"], lw=2, label=label)
+        ax.plot(steps, median, linestyle=look["linestyle"], color=look["color"], lw=2, label=label,
+                marker=marker, markevery=max(1, len(steps) // 8), markersize=5)
         ax.fill_between(steps, lo, hi, color=look["color"], alpha=0.2)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
@@ -73,8 +75,8 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
     ax.set_ylim(*ylim)
     ax.grid(alpha=0.3)
     longest = max((len(t) for t in ax.get_legend_handles_labels()[1]), default=0)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1 if longest > 34 else 2,
-              fontsize=8)  # below: covers no curve
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1 if longest > 34 else 2,
+              fontsize=8)  # below the axis label: covers no curve
 
 
 def seeds_text(curves: dict) -> str:
