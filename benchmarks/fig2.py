@@ -1,9 +1,10 @@
 """Fig. 2 / Fig. 4 runs on a long-horizon maze: every method, every seed; prints the figures.
 
     python benchmarks/fig2.py estimate                  # cost of the plan, from measured update times
-    python benchmarks/fig2.py run --steps 20000         # train every missing run, resume incomplete ones
-    python benchmarks/fig2.py run --steps 20000 --successor-baselines   # also HER/ACHIEVED/OMEGA on psi^T phi
-    python benchmarks/fig2.py run --steps 20000 --variants   # also this repository's esm-relative
+    python benchmarks/fig2.py run                       # the stored Fig. 2: point-smaze, 30,000 steps, seeds 0-9
+    python benchmarks/fig2.py run --successor-baselines # also HER/ACHIEVED/OMEGA on psi^T phi
+    python benchmarks/fig2.py run --variants            # also this repository's esm-relative
+    python benchmarks/fig2.py run --task point-medium --steps 20000   # the earlier lite figure's maze
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
     python benchmarks/fig2.py collapse                  # where ESM's behaviour goals lie, per seed
     python benchmarks/fig2.py psi                       # how much psi varies at the end of each ESM run
@@ -270,9 +271,9 @@ def main(argv=None) -> int:
     global DATA
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("command", choices=("estimate", "run", "report", "collapse", "psi", "where-u", "greedy"))
-    parser.add_argument("--task", default="point-medium")
-    parser.add_argument("--steps", type=int, default=20_000, help="budget of environment steps per run")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--task", default="point-smaze")
+    parser.add_argument("--steps", type=int, default=30_000, help="budget of environment steps per run")
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(10)))
     parser.add_argument("--successor-baselines", action="store_true",
                         help="also the baselines with the successor critic")
     parser.add_argument("--variants", action="store_true",
