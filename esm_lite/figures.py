@@ -52,10 +52,11 @@ def steps_to(steps: np.ndarray, values: np.ndarray, level: float) -> float | Non
     return float(steps[hit[0]]) if hit.size else None
 
 
-def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, ylim=(0, 1.02)) -> None:
+def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, ylim=(-0.02, 1.02)) -> None:
     """Median line and 25th-75th percentile band of every variant on one axis, each in the
     colour and line style of its method (esm_lite.methods); ``notes`` adds text to a label;
-    the y axis spans ``ylim`` (success rates: 0 to 1)."""
+    the y axis spans ``ylim`` (success rates: 0 to 1, a little below 0 so that a curve at 0 shows); when every
+    median and quartile is 0, the panel says so."""
     used = set()
     for i, (name, (steps, values, n_seeds)) in enumerate(curves.items()):
         median = np.median(values, axis=0)
@@ -73,6 +74,9 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
     ax.set_ylabel(ylabel)
     ax.set_xlim(left=0)
     ax.set_ylim(*ylim)
+    if curves and all(not np.percentile(v, 75, axis=0).any() for _, v, _ in curves.values()):
+        ax.text(0.5, 0.5, "every median and 25th-75th percentile is 0 at every evaluation",
+                transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.3")
     ax.grid(alpha=0.3)
     longest = max((len(t) for t in ax.get_legend_handles_labels()[1]), default=0)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1 if longest > 34 else 2,
@@ -137,7 +141,7 @@ def raw_heads(data: str | Path = DATA, task: str = "fetch-reach"):
                               (axes[1], "test_success", "test success rate")):
         curves = {n: c for n, c in load_curves(folder, column).items() if n in names}
         top = max(float(np.max(v)) for _, v, _ in curves.values())
-        plot_median_band(ax, curves, label, ylim=(1e-4, 2 * top) if column == "critic_loss" else (0, 1.02))
+        plot_median_band(ax, curves, label, ylim=(1e-4, 2 * top) if column == "critic_loss" else (-0.02, 1.02))
         if column == "critic_loss":
             ax.set_yscale("log")
         ax.set_title(f"{task}: median, 25-75th pct; {seeds_text(curves)}; budget {budget(curves):,} steps", fontsize=9)
