@@ -7,7 +7,7 @@ from esm_lite import editions
 
 
 def test_committed_editions_are_in_step_with_their_sources():
-    problems = editions.out_of_step(which=("student",))
+    problems = editions.out_of_step()
     assert not problems, "; ".join(problems) + " (rebuild: python -m esm_lite notebooks student / executed)"
 
 
