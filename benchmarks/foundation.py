@@ -100,7 +100,8 @@ def throughput(task_name: str = "fetch-push", steps: int = 5000, num_envs=(1, 2)
         print(f"  the sum of bare costs (one env, stepped in turn) is {floor:.1f} s; training takes {wall / floor:.2f}x that")
 
 
-def costs(tasks=("point-smaze", "ant-umaze", "fetch-reach", "fetch-push", "fetch-pick-place", "fetch-pick-place-air"),
+def costs(tasks=("point-smaze", "ant-umaze", "fetch-reach", "fetch-push", "fetch-pick-place", "fetch-pick-place-air",
+                 "fetch-stack2"),
           critics=("uvfa", "successor")) -> None:
     """What 1,000 env steps of training cost per task at its defaults: env steps (random
     actions, one env) plus the updates the defaults make per 1,000 steps (full-length rollouts)."""
