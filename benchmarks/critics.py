@@ -7,7 +7,9 @@ Runs, all HER with desired behaviour goals, task defaults otherwise, ``--steps``
 (default 5,000), seeds 0 .. ``--seeds``-1, under ``data/benchmarks/critics/TASK/VARIANT/seedK/``:
 
 - fetch-reach: ``uvfa-her``, ``successor-her_phi_state=current`` and ``successor-her_phi_state=next``;
-- fetch-push:  ``successor-her_action_l2=1.0_phi_state=current`` and ``..._phi_state=next``.
+- fetch-push:  ``successor-her_action_l2=1.0_phi_state=current`` and ``..._phi_state=next``;
+- fetch-reach, the pair matched as in ``benchmarks/fig3.py --matched`` (the same gradient bound and
+  samples per update for both critics): ``uvfa-her_clip_uvfa=1`` and ``successor-her_successor_batches=1``.
 
 They are sweep declarations (``esm_lite.sweep.Sweep``); ``run`` prints the
 ``python -m esm_lite sweep`` command of each and its ``report`` table.
@@ -28,6 +30,7 @@ import numpy as np
 
 from esm_lite.figures import critics, load_curves, save
 from esm_lite.runs import read_progress
+from esm_lite.config import MATCHED
 from esm_lite.sweep import Sweep, first_reach
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,6 +48,9 @@ def sweeps(folder: Path, steps: int, seeds: int) -> list[Sweep]:
     fixed = {"fetch-reach": {}, "fetch-push": {"action_l2": 1.0}}
     out += [Sweep(str(folder / task), dict(task=task, critic="successor", goals="her", steps=steps, **fixed[task]),
                   grid={"phi_state": ["current", "next"]}, seeds=seeds) for task in TASKS]
+    # the matched pair of Fig. 3 (benchmarks/fig3.py --matched): the same gradient bound and samples per update
+    out += [Sweep(str(folder / "fetch-reach"), dict(task="fetch-reach", critic=critic, goals="her", steps=steps, **extra),
+                  seeds=seeds) for critic, extra in MATCHED.items()]
     return out
 
 

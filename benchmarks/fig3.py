@@ -1,11 +1,18 @@
 """Fig. 3 (lite) runs, declared as sweeps; safe to re-run across sessions.
 
-    nice -n 10 nohup python benchmarks/fig3.py [--steps 30000] [--stage 10000] [--seeds 3] &
+    nice -n 10 nohup python benchmarks/fig3.py [--steps 30000] [--stage 10000] [--seeds 3] [--matched] &
 
 Fig. 3 of the paper: the successor Q-net (Eq. (2)) against the UVFA critic, both with HER
 and desired behaviour goals, on FetchPush and FetchPickAndPlace. Each task is one sweep,
 ``python -m esm_lite sweep --task TASK --goals her --grid critic=uvfa,successor``, into
 ``data/fig3/TASK/CRITIC-her/seedK/``; every other setting is the task default.
+
+``--matched``: the comparison with the same gradient bound and the same samples per update for
+both critics (``--clip-uvfa 1 --successor-batches 1``: the UVFA critic's step bounded by
+``--grad-clip`` as each successor block's is, and both successor blocks stepping on the one
+minibatch a UVFA update sees), into ``data/fig3-matched/TASK/``; drawn by
+``python -m esm_lite figure fig3-matched``. Without it the stored setting: only the successor
+critic clipped, on two minibatches per update (Alg. 1).
 
 Runs are brought forward in stages of ``--stage`` env steps: every run of every task to
 one stage before any goes to the next (a larger ``--steps`` extends a finished run), so
@@ -19,15 +26,22 @@ import argparse
 import sys
 from pathlib import Path
 
+from esm_lite.config import MATCHED
 from esm_lite.sweep import Sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ("fetch-push", "fetch-pick-place")
 
 
-def sweep(task: str, steps: int, seeds: int, data: Path = ROOT / "data") -> Sweep:
-    return Sweep(str(data / "fig3" / task), dict(task=task, goals="her", steps=steps),
-                 grid={"critic": ["uvfa", "successor"]}, seeds=tuple(range(seeds)))
+def sweeps(task: str, steps: int, seeds: int, data: Path = ROOT / "data", matched: bool = False) -> list[Sweep]:
+    """The runs of one task: one sweep over both critics, or with ``matched`` one per critic
+    (each with its matching setting, which names its folder)."""
+    seeds = tuple(range(seeds))
+    if not matched:
+        return [Sweep(str(data / "fig3" / task), dict(task=task, goals="her", steps=steps),
+                      grid={"critic": ["uvfa", "successor"]}, seeds=seeds)]
+    return [Sweep(str(data / "fig3-matched" / task), dict(task=task, critic=critic, goals="her", steps=steps, **extra),
+                  seeds=seeds) for critic, extra in MATCHED.items()]
 
 
 def stages(steps: int, stage: int) -> list[int]:
@@ -45,14 +59,16 @@ def main(argv=None) -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), help="tasks to run")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
     parser.add_argument("--data", type=Path, default=ROOT / "data", help="data folder (default: the repository's)")
+    parser.add_argument("--matched", action="store_true",
+                        help="the same gradient bound and samples per update for both critics (data/fig3-matched/)")
     args = parser.parse_args(argv)
     if args.seeds < 1:
         raise ValueError(f"--seeds must be positive, got {args.seeds}")
     for budget in stages(args.steps, args.stage):
         for task in args.tasks:
-            s = sweep(task, budget, args.seeds, args.data)
-            print(f"stage {budget:,}: {s.command()}", flush=True)
-            print(s.run(workers=args.workers, progress_bar=sys.stderr.isatty()), flush=True)
+            for s in sweeps(task, budget, args.seeds, args.data, args.matched):
+                print(f"stage {budget:,}: {s.command()}", flush=True)
+                print(s.run(workers=args.workers, progress_bar=sys.stderr.isatty()), flush=True)
 
 
 if __name__ == "__main__":

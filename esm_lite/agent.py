@@ -187,8 +187,9 @@ class DDPG:
 
     @property
     def batches_per_update(self) -> int:
-        """Minibatches one update takes: the successor critic's two blocks use one each."""
-        return 2 if self.successor else 1
+        """Minibatches one update takes: UVFA one; the successor critic ``successor_batches``
+        (2: its two blocks one each, as Alg. 1; 1: both the same one)."""
+        return self.settings.successor_batches if self.successor else 1
 
     # ----- acting -----------------------------------------------------------------
     def inputs(self, obs, goal):
@@ -288,17 +289,21 @@ class DDPG:
         return loss.item()
 
     def update(self, *batches: dict) -> dict:
-        """One update, then the target update. UVFA: a critic step and an actor step on one
-        minibatch. Successor (Alg. 1 lines 11-17): a psi step on the first minibatch, a phi
-        step on the second, then the actor step (Eq. (5)) on the first."""
+        """One update, then the target update. UVFA: a critic step (bounded by ``grad_clip``
+        with ``clip_uvfa``) and an actor step on one minibatch. Successor (Alg. 1 lines
+        11-17): a psi step on the first minibatch, a phi step on the second (on the first
+        with ``successor_batches`` 1), then the actor step (Eq. (5)) on the first."""
         if len(batches) != self.batches_per_update:
             raise ValueError(f"this critic updates on {self.batches_per_update} minibatches, got {len(batches)}")
-        if self.successor:
-            critic_loss = (self.block_step("psi", batches[0]) + self.block_step("phi", batches[1])) / 2
+        if self.successor:  # with successor_batches 1, both block steps on the one minibatch
+            critic_loss = (self.block_step("psi", batches[0]) + self.block_step("phi", batches[-1])) / 2
         else:
             loss = self.critic_loss(batches[0])
             self.critic_opt.zero_grad()
             loss.backward()
+            if self.settings.clip_uvfa:  # the bound each successor block's step has
+                torch.nn.utils.clip_grad_norm_([p for c in self.critics for p in c.parameters()],
+                                               self.settings.grad_clip)
             self.critic_opt.step()
             critic_loss = loss.item()
         actor_loss = self.actor_loss(batches[0])

@@ -91,7 +91,8 @@ def draw_figure(args) -> int:
         return 2
     kwargs = {"data": args.data}
     if args.task:
-        kwargs["tasks" if args.name == "fig3" else "task"] = (args.task,) if args.name == "fig3" else args.task
+        per_tasks = args.name.startswith("fig3")  # Fig. 3 draws a panel per task of a tuple
+        kwargs["tasks" if per_tasks else "task"] = (args.task,) if per_tasks else args.task
     try:
         figure = FIGURES[args.name](**kwargs)
     except (FileNotFoundError, ValueError) as err:

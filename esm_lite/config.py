@@ -51,7 +51,10 @@ class TrainConfig:
     successor_dim: int = _f(64, "d, the output size of psi and phi in the successor critic (Eq. (2))", low=1)
     phi_state: str = _f("current", "which state phi sees in the successor critic: current, next (the paper's notation), or goal (none: phi(g), this repository's variant); see agent.py", choices=("current", "next", "goal"))
     unit_features: int = _f(1, "1: psi and phi on the unit sphere, Q a cosine (stable); 0: the raw inner product (diverged here)", choices=(0, 1))
-    grad_clip: float = _f(1.0, "norm bound of each successor block's one-step gradient (the constrained update, Sec. V-B)", low=0.0, low_open=True)
+    grad_clip: float = _f(1.0, "norm bound of each successor block's one-step gradient (the constrained update, Sec. V-B); with --clip-uvfa 1, of the UVFA critic's step too", low=0.0, low_open=True)
+    # the two settings of a matched Fig. 3: the same gradient bound and the same samples for both critics
+    clip_uvfa: int = _f(0, "1: the UVFA critic's step is bounded in norm by --grad-clip, as each successor block's is; 0: unbounded, as in DDPG+HER (every run stored before this setting)", choices=(0, 1))
+    successor_batches: int = _f(2, "minibatches per successor update: 2, psi and phi each step on a minibatch of its own (Alg. 1 lines 12-17); 1: both on the same one, the samples a UVFA update sees", choices=(1, 2))
     n: int = _f(128, "ESM: transitions sampled for the similarity matrix F (Alg. 2 line 1; Table I scope 32-256)", low=1)
     k: int = _f(16, "ESM: size of the diverse transition set U (Alg. 2 line 6; Table I scope 8-32)", low=1)
     k_g: int = _f(4, "ESM: behaviour goals kept per selection (Eq. (6); Table I scope 2-16)", low=1)
@@ -107,6 +110,11 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+# A matched comparison of the critics (Fig. 3 with benchmarks/fig3.py --matched): each critic's
+# setting that gives both the same gradient bound (--grad-clip) and the same samples per update
+MATCHED = {"uvfa": {"clip_uvfa": 1}, "successor": {"successor_batches": 1}}
 
 
 def _flag(name: str) -> str:

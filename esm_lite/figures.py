@@ -9,6 +9,7 @@ MPLBACKEND=Agg), so figures also show inline in a notebook.
 from __future__ import annotations
 
 import json
+from functools import partial
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -92,18 +93,23 @@ def budget(curves: dict) -> int:
     return int(max(steps[-1] for steps, _, _ in curves.values()))
 
 
-def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place")):
+def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matched: bool = False):
     """Fig. 3, lite: test success of the successor Q-net against the UVFA critic, both with
-    HER and desired behaviour goals, from ``data/fig3/TASK/CRITIC/seedK/``."""
-    present = [t for t in tasks if (Path(data) / "fig3" / t).is_dir()]
+    HER and desired behaviour goals, from ``data/fig3/TASK/CRITIC/seedK/``; with ``matched``,
+    the runs with the same gradient bound and samples per update for both critics, from
+    ``data/fig3-matched/`` (benchmarks/fig3.py --matched)."""
+    folder = Path(data) / ("fig3-matched" if matched else "fig3")
+    present = [t for t in tasks if (folder / t).is_dir()]
     if not present:
-        raise FileNotFoundError(f"no Fig. 3 runs under {Path(data) / 'fig3'}; see README.md for the commands")
+        raise FileNotFoundError(f"no Fig. 3 runs under {folder}; python benchmarks/fig3.py"
+                                f"{' --matched' if matched else ''} trains them (README.md)")
     fig, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4), squeeze=False)
     for ax, task in zip(axes[0], present):
-        curves = load_curves(Path(data) / "fig3" / task)
+        curves = load_curves(folder / task)
         plot_median_band(ax, curves, "test success rate")
         ax.set_title(f"{task}: median, 25-75th pct; budget {budget(curves):,} steps")
-    fig.suptitle("Fig. 3 (lite): successor Q-net vs UVFA critic, HER")
+    fig.suptitle("Fig. 3 (lite): successor Q-net vs UVFA critic, HER"
+                 + ("; the same gradient bound and samples per update" if matched else ""))
     fig.tight_layout()
     return fig
 
@@ -338,7 +344,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
     return {name: np.array([values[i].mean() for i in split]) for name, values in columns.items()}
 
 
-FIGURES = {"fig3": fig3, "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
+FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "critics": critics, "raw-heads": raw_heads}
 
 

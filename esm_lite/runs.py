@@ -28,6 +28,9 @@ COLUMNS = ["epoch", "env_steps", "episodes", "updates", "test_success", "behavio
            "critic_loss", "actor_loss", "wall_s"]
 SUCCESSOR_COLUMNS = ["psi_F_p50", "psi_rank"]  # successor runs only: median F and effective rank of Psi
 MAZE_COLUMNS = ["farthest_cell", "cells_visited"]  # mazes only: exploration so far (esm_lite.tasks.MazeCoverage)
+# Fetch only: the share of the epoch's training rollouts whose achieved goal left delta_g of where
+# it started (on the block tasks, rollouts that moved a block; on fetch-reach the gripper, nearly 1)
+FETCH_COLUMNS = ["goal_moved"]
 
 
 def invocation() -> str:
@@ -128,7 +131,7 @@ class Run:
     def write_progress(self, rows: list[dict]) -> None:
         tmp = self.progress_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as fh:
-            extra = [c for c in SUCCESSOR_COLUMNS + MAZE_COLUMNS if any(c in row for row in rows)]
+            extra = [c for c in SUCCESSOR_COLUMNS + MAZE_COLUMNS + FETCH_COLUMNS if any(c in row for row in rows)]
             writer = csv.DictWriter(fh, fieldnames=COLUMNS + extra, restval="nan")
             writer.writeheader()
             writer.writerows(rows)

@@ -26,7 +26,7 @@ import torch
 from tqdm.auto import tqdm
 
 from .agent import DDPG, psi_spread
-from .buffer import EpisodeBuffer
+from .buffer import EpisodeBuffer, goal_moved
 from .config import TrainConfig
 from .goals import make_selector
 from .runs import COLUMNS, Run, git_commit, invocation, machine_info, read_progress  # noqa: F401 (re-exported)
@@ -231,7 +231,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                disable=not progress_bar, dynamic_ncols=True)
     try:  # Alg. 1's epochs until the budget is spent; each epoch ends by writing the run folder
         while counters["env_steps"] < config.steps:
-            losses, reached, rollout_rows = [], [], []
+            losses, reached, moved, rollout_rows = [], [], [], []
             epoch_start = counters["env_steps"]
             for cycle in itertools.count():
                 if epoch_ends(config, cycle, counters["env_steps"] - epoch_start):
@@ -259,6 +259,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     counters["env_steps"] += steps
                     counters["episodes"] += pool.size
                     reached.extend(episodes["success"].tolist())
+                    moved.extend(goal_moved(episodes["ag"], episodes["length"], task.distance_threshold).tolist())
                     bar.update(steps)
                 for _ in range(updates_after(config, cycle_steps, counters)):
                     batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task)
@@ -283,6 +284,8 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                 rows[-1].update(psi_F_p50=round(x["F_p50"], 4), psi_rank=round(x["effective_rank"], 3))
             if coverage is not None:
                 rows[-1].update(coverage.row())
+            else:
+                rows[-1].update(goal_moved=round(float(np.mean(moved)), 4))
             run.save_checkpoint({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
                                  "selector": selector.state_dict(), "rng": rng.bit_generator.state,
                                  "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows,

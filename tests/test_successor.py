@@ -91,6 +91,43 @@ def test_the_per_block_gradient_bound_holds(block):
     assert grad_norm(tight) <= bound * (1 + 1e-5)
 
 
+def uvfa_agent(**kw) -> DDPG:
+    agent = DDPG(OBS, GOAL, ACT, TrainConfig.for_task("fetch-reach", hidden=16, layers=1, **kw))
+    agent.obs_norm.update(np.random.default_rng(0).normal(size=(100, OBS)))
+    agent.goal_norm.update(np.random.default_rng(1).normal(size=(100, GOAL)))
+    return agent
+
+
+@pytest.mark.parametrize("twin_q", [0, 1])
+def test_clip_uvfa_bounds_the_uvfa_critic_step_as_a_successor_block_step(twin_q):
+    bound = 1e-3
+    seen = {}
+    for clip in (0, 1):
+        agent = uvfa_agent(grad_clip=bound, clip_uvfa=clip, twin_q=twin_q)
+        step = agent.critic_opt.step
+        def spy(*args, _agent=agent, _clip=clip, _step=step, **kw):
+            grads = [p.grad.norm() for c in _agent.critics for p in c.parameters()]
+            seen[_clip] = float(torch.norm(torch.stack(grads)))
+            return _step(*args, **kw)
+        agent.critic_opt.step = spy
+        agent.update(make_batch(0))
+    assert seen[0] > 10 * bound  # unbounded by default (DDPG+HER, the stored runs)
+    assert seen[1] <= bound * (1 + 1e-5)
+
+
+def test_one_successor_minibatch_steps_both_blocks_on_it():
+    agent = make_agent(successor_batches=1)
+    reference = copy.deepcopy(agent)
+    assert agent.batches_per_update == 1
+    batch = make_batch(0)
+    reference.block_step("psi", batch)
+    reference.block_step("phi", batch)
+    agent.update(batch)
+    assert same(params(reference.critic), params(agent.critic))
+    with pytest.raises(ValueError, match="this critic updates on 1 minibatches, got 2"):
+        agent.update(batch, make_batch(1))
+
+
 class Constant(torch.nn.Module):
     def __init__(self, value):
         super().__init__()

@@ -29,12 +29,13 @@ def test_run_folder_holds_config_progress_and_checkpoint(tmp_path):
     session = record["sessions"][0]
     assert {"command", "commit", "machine", "started"} <= set(session)
     with open(run.progress_path) as fh:
-        assert csv.DictReader(fh).fieldnames == COLUMNS
+        assert csv.DictReader(fh).fieldnames == COLUMNS + ["goal_moved"]
     rows = read_progress(run.progress_path)
     assert [r["epoch"] for r in rows] == [1, 2, 3]
     assert [r["env_steps"] for r in rows] == [100, 200, 300]
     assert [r["updates"] for r in rows] == [5, 10, 15]
     assert all(0 <= r["test_success"] <= 1 for r in rows)
+    assert all(r["goal_moved"] > 0.5 for r in rows)  # on fetch-reach the achieved goal is the gripper: it moves
     assert run.checkpoint_path.exists()
 
 
@@ -68,7 +69,7 @@ def test_maze_coverage_counts_cells_along_the_path():
 def test_successor_run_records_how_much_psi_varies(tmp_path):
     run = train(tiny_config(critic="successor", successor_dim=8), tmp_path / "run", progress_bar=False)
     with open(run.progress_path) as fh:
-        assert csv.DictReader(fh).fieldnames == COLUMNS + ["psi_F_p50", "psi_rank"]
+        assert csv.DictReader(fh).fieldnames == COLUMNS + ["psi_F_p50", "psi_rank", "goal_moved"]
     rows = read_progress(run.progress_path)
     assert all(-1 <= r["psi_F_p50"] <= 1 and 1 <= r["psi_rank"] <= 8 for r in rows)
 
