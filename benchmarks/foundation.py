@@ -4,7 +4,7 @@
     python benchmarks/foundation.py umaze        # point-umaze, UVFA, seeds 0-4, 40,000 steps
     python benchmarks/foundation.py umaze --critic successor   # the same with the successor Q-net
     python benchmarks/foundation.py push         # fetch-push, 300,000 steps, 1 seed (long: run with nohup)
-    python benchmarks/foundation.py throughput   # training env steps/s against env and update costs, --num-envs 1 and 2
+    python benchmarks/foundation.py throughput   # training env steps/s against env and update costs: --num-envs 1, 2, 2 with --overlap 1
     python benchmarks/foundation.py race         # fetch-reach: wall-clock to 0.9, esm_lite beside SB3 TD3+HER
     python benchmarks/foundation.py costs        # seconds per 1,000 env steps of training, per task and critic
 
@@ -79,21 +79,25 @@ def update_cost(config: TrainConfig, env, n: int = 200) -> float:
     return (time.perf_counter() - start) / n
 
 
-def throughput(task_name: str = "fetch-push", steps: int = 5000, num_envs=(1, 2)) -> None:
+def throughput(task_name: str = "fetch-push", steps: int = 5000, num_envs=(1, 2), overlap: bool = True) -> None:
     """Training env steps per second against the bare costs (env step, update), for each
-    --num-envs (1: in this process; N: N environments in subprocesses)."""
+    --num-envs (1: in this process; N: N environments in subprocesses), and for each N > 1
+    also with --overlap 1 (the next cycle's rollouts stepping while this cycle's updates run)."""
     torch.set_num_threads(1)
     env = get_task(task_name).make_env()
     rate = env_step_rate(task_name)
-    for n_envs in num_envs:
-        config = TrainConfig.for_task(task_name, steps=steps, seed=0, num_envs=n_envs)
+    variants = [(n, 0) for n in num_envs] + [(n, 1) for n in num_envs if overlap and n > 1]
+    for n_envs, lap in variants:
+        config = TrainConfig.for_task(task_name, steps=steps, seed=0, num_envs=n_envs, overlap=lap)
+        if lap and config.episodes_per_cycle != n_envs:
+            continue
         cost = update_cost(config, env)
         out = Path("/tmp") / f"esm-throughput-{task_name}-{time.time_ns()}"
         rows = read_progress(train(config, out, progress_bar=False).progress_path)
         wall, env_steps, updates = rows[-1]["wall_s"], rows[-1]["env_steps"], rows[-1]["updates"]
         test_steps = len(rows) * config.n_test_episodes * env.spec.max_episode_steps
         floor = env_steps / rate + updates * cost + test_steps / rate
-        print(f"{task_name} --num-envs {n_envs}: random-action env rate {rate:,.0f} steps/s (one env); bare update "
+        print(f"{task_name} --num-envs {n_envs}{' --overlap 1' if lap else ''}: random-action env rate {rate:,.0f} steps/s (one env); bare update "
               f"{cost * 1e3:.2f} ms ({config.hidden}x{config.layers}, batch {config.batch_size})")
         print(f"  training {env_steps:,.0f} env steps + {updates:,.0f} updates + {test_steps:,.0f} "
               f"evaluation steps in {wall:.1f} s = {env_steps / wall:,.0f} env steps/s")
@@ -158,9 +162,10 @@ if __name__ == "__main__":
     parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach, umaze and push")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
     parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 2], help="throughput and race: --num-envs values")
+    parser.add_argument("--no-overlap", action="store_true", help="throughput: leave out the --overlap 1 runs")
     args = parser.parse_args()
     if args.which == "throughput":
-        throughput(args.task, num_envs=args.num_envs)
+        throughput(args.task, num_envs=args.num_envs, overlap=not args.no_overlap)
     elif args.which == "race":
         race(num_envs=args.num_envs)
     elif args.which == "costs":

@@ -42,6 +42,9 @@ the action is what produces s'.
 """
 from __future__ import annotations
 
+import copy
+from functools import partial
+
 import numpy as np
 import torch
 from torch import nn
@@ -200,11 +203,12 @@ class DDPG:
         """``x`` as a float32 tensor on the agent's device."""
         return torch.as_tensor(x, dtype=torch.float32, device=self.device)
 
-    def act(self, obs, goal, rng: np.random.Generator | None = None) -> np.ndarray:
-        """pi(s, g) for a batch; with ``rng``, the exploration of Table II: Gaussian noise,
-        and with probability ``random_eps`` a uniformly random action instead."""
+    def act(self, obs, goal, rng: np.random.Generator | None = None, actor: nn.Module | None = None) -> np.ndarray:
+        """pi(s, g) for a batch (of ``actor``, default the agent's own); with ``rng``, the
+        exploration of Table II: Gaussian noise, and with probability ``random_eps`` a
+        uniformly random action instead."""
         with torch.no_grad():
-            action = self.actor(*self.inputs(obs, goal)).cpu().numpy()
+            action = (actor or self.actor)(*self.inputs(obs, goal)).cpu().numpy()
         if rng is None:
             return action
         s, m = self.settings, self.max_action
@@ -212,6 +216,11 @@ class DDPG:
         random_action = rng.uniform(-m, m, size=action.shape)
         use_random = rng.random(action.shape[0]) < s.random_eps
         return np.where(use_random[:, None], random_action, action).astype(np.float32)
+
+    def policy_snapshot(self):
+        """``act`` with a copy of the actor as it is now, for rollouts that step while updates
+        change the actor (``--overlap``); the normalisers change only when episodes are stored."""
+        return partial(self.act, actor=copy.deepcopy(self.actor))
 
     def q_value(self, obs, goal, action=None, phi_obs=None) -> np.ndarray:
         """Q(s, g, a), with a = pi(s, g) when no action is given. For the successor critic

@@ -24,6 +24,7 @@ class TrainConfig:
     seed: int = _f(0, "random seed of networks, exploration, sampling and environment resets", low=0)
     episodes_per_cycle: int = _f(2, "rollouts collected per cycle, stepped side by side", low=1)
     num_envs: int = _f(1, "1: a cycle's rollouts step side by side in this process; N > 1: in rounds of N environments, each in a subprocess of its own (gymnasium's AsyncVectorEnv), so that stepping runs in parallel; --episodes-per-cycle must be a multiple of N, and N = --episodes-per-cycle gives the rows of 1", low=1)
+    overlap: int = _f(0, "1: the next cycle's rollouts step in their subprocesses while this cycle's updates run, acting with the actor as it was before them (one cycle behind; needs --num-envs = --episodes-per-cycle > 1); 0: collect, then update, as Alg. 1", choices=(0, 1))
     cycles_per_epoch: int = _f(10, "cycles per epoch; an evaluation follows each epoch (unless --eval-every is set)", low=1)
     eval_every: int = _f(0, "if > 0: an epoch ends, and evaluation runs, once it has this many env steps, instead of after --cycles-per-epoch cycles (evenly spaced evaluations however short the rollouts; training is unchanged)", low=0)
     updates_per_cycle: int = _f(40, "gradient updates after each cycle's rollouts (unless --updates-per-step is set)", low=0)
@@ -100,6 +101,10 @@ class TrainConfig:
         if self.episodes_per_cycle % self.num_envs:
             raise ValueError(f"--episodes-per-cycle ({self.episodes_per_cycle}) must be a multiple of --num-envs "
                              f"({self.num_envs}): a cycle's rollouts run in rounds of --num-envs environments")
+        if self.overlap and not 1 < self.num_envs == self.episodes_per_cycle:
+            raise ValueError(f"--overlap 1 steps a cycle's rollouts in subprocesses while the updates run: it needs "
+                             f"--num-envs equal to --episodes-per-cycle ({self.episodes_per_cycle}) and above 1, "
+                             f"got --num-envs {self.num_envs}")
         if self.k > self.n:
             raise ValueError(f"--k ({self.k}) must not exceed --n ({self.n}): U is a subset of the n sampled transitions")
         if self.goals.startswith("esm") and self.critic != "successor":

@@ -70,9 +70,23 @@ class EnvPool:
         """One step of the ``active`` environments: (observations, terminated, truncated),
         arrays over all of them; the rows of inactive ones are to be ignored (the subprocesses
         step them too, and nothing is read from them)."""
+        self.step_async(actions, active)
+        return self.step_wait()
+
+    def step_async(self, actions: np.ndarray, active: np.ndarray) -> None:
+        """Start a step: the subprocesses step while this process goes on (in-process
+        environments step at ``step_wait``)."""
         if self.vector is not None:
-            obs, _, terminated, truncated, _ = self.vector.step(actions)
+            self.vector.step_async(actions)
+        else:
+            self._pending = (actions, active)
+
+    def step_wait(self):
+        """The result of the step ``step_async`` started, as ``step`` returns it."""
+        if self.vector is not None:
+            obs, _, terminated, truncated, _ = self.vector.step_wait()
             return obs, terminated, truncated
+        actions, active = self._pending
         keys = self.observation_space.spaces
         obs = {k: np.zeros((self.size, *space.shape), np.float64) for k, space in keys.items()}
         terminated, truncated = np.zeros(self.size, bool), np.zeros(self.size, bool)
@@ -99,19 +113,53 @@ def rollout(pool: EnvPool, task: Task, agent: DDPG, seeds, choose_goals, rng=Non
     A rollout ends at the time limit, or, on tasks with ``end_on_success``, at the step
     its goal is reached. Success is the goal being reached at the last step.
     """
+    return InProgress(rollout_steps(pool, task, agent.act, seeds, choose_goals, rng)).finish()
+
+
+class InProgress:
+    """A ``rollout_steps`` generator being driven: started (its goals chosen, its first step
+    on the way) when made, ``advance(k)`` k steps further, ``finish()`` its episodes."""
+
+    def __init__(self, steps):
+        self.steps, self.episodes = steps, None
+        self.advance()
+
+    def advance(self, k: int = 1) -> None:
+        for _ in range(k):
+            if self.episodes is not None:
+                return
+            try:
+                next(self.steps)
+            except StopIteration as end:
+                self.episodes = end.value
+
+    def finish(self) -> dict:
+        while self.episodes is None:
+            self.advance()
+        return self.episodes
+
+
+def rollout_steps(pool: EnvPool, task: Task, act, seeds, choose_goals, rng=None):
+    """``rollout`` as a generator that yields once per env step, while the environments
+    step (in their subprocesses), so that the caller can run updates meanwhile; it returns
+    the episodes. ``act(obs, goals, rng)`` chooses the actions (``DDPG.act``, or a
+    ``policy_snapshot`` that updates in between do not change). The goals are chosen at the
+    first ``next``."""
     first = pool.reset(seeds)
     desired = first["desired_goal"].astype(np.float32)
     goals = choose_goals(desired, first["observation"].astype(np.float32))
     E, T = pool.size, pool.max_episode_steps
     obs = np.zeros((E, T + 1, first["observation"].shape[1]), np.float32)
     ag = np.zeros((E, T + 1, desired.shape[1]), np.float32)
-    actions = np.zeros((E, T, agent.act_dim), np.float32)
+    actions = np.zeros((E, T, pool.action_space.shape[0]), np.float32)
     obs[:, 0], ag[:, 0] = first["observation"], first["achieved_goal"]
     length = np.full(E, T)
     active = np.ones(E, bool)
     for t in range(T):
-        actions[:, t] = agent.act(obs[:, t], goals, rng)
-        o, terminated, truncated = pool.step(actions[:, t], active)
+        actions[:, t] = act(obs[:, t], goals, rng)
+        pool.step_async(actions[:, t], active)
+        yield
+        o, terminated, truncated = pool.step_wait()
         idx = np.flatnonzero(active)
         obs[idx, t + 1], ag[idx, t + 1] = o["observation"][idx], o["achieved_goal"][idx]
         reached = task.success(ag[idx, t + 1], goals[idx]) if task.end_on_success else np.zeros(len(idx), bool)
@@ -232,16 +280,20 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
     try:  # Alg. 1's epochs until the budget is spent; each epoch ends by writing the run folder
         while counters["env_steps"] < config.steps:
             losses, reached, moved, rollout_rows = [], [], [], []
+            pending = None  # with --overlap, the next cycle's rollouts in progress
             epoch_start = counters["env_steps"]
             for cycle in itertools.count():
                 if epoch_ends(config, cycle, counters["env_steps"] - epoch_start):
                     break
                 cycle_steps = 0
-                for _ in range(rounds):
-                    seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
-                    choose = lambda desired, first_obs: selector.behavior_goals(  # noqa: E731
-                        desired, buffer, agent, rng, start_obs=first_obs)
-                    episodes = rollout(pool, task, agent, seeds, choose, rng)
+                choose = lambda desired, first_obs: selector.behavior_goals(  # noqa: E731
+                    desired, buffer, agent, rng, start_obs=first_obs)
+                for r in range(rounds):
+                    if pending is not None:  # with --overlap: stepped during the last cycle's updates
+                        episodes, pending = pending.finish(), None
+                    else:
+                        seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
+                        episodes = rollout(pool, task, agent, seeds, choose, rng)
                     for i, L in enumerate(episodes["length"]):
                         buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
                                              episodes["actions"][i, :L], episodes["goals"][i],
@@ -261,11 +313,19 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     reached.extend(episodes["success"].tolist())
                     moved.extend(goal_moved(episodes["ag"], episodes["length"], task.distance_threshold).tolist())
                     bar.update(steps)
-                for _ in range(updates_after(config, cycle_steps, counters)):
+                n_updates = updates_after(config, cycle_steps, counters)
+                if config.overlap and not epoch_ends(config, cycle + 1, counters["env_steps"] - epoch_start):
+                    # the next cycle's rollouts step while these updates run, with the actor as it is now
+                    seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
+                    # (goals chosen and the first step started here, before any update)
+                    pending = InProgress(rollout_steps(pool, task, agent.policy_snapshot(), seeds, choose, rng))
+                for _ in range(n_updates):
                     batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task)
                                for _ in range(agent.batches_per_update)]
                     losses.append(agent.update(*batches))
                     counters["updates"] += 1
+                    if pending is not None:  # a fixed number of env steps per update: the same rows every run
+                        pending.advance(-(-pool.max_episode_steps // n_updates))
                 if config.target_update == "cycle":
                     agent.update_targets()
             counters["epoch"] += 1

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import esm_lite.runs as runs_module
+from esm_lite.agent import DDPG
 from esm_lite.config import TrainConfig
 from esm_lite.train import COLUMNS, read_progress, train
 
@@ -105,6 +106,41 @@ def test_rounds_of_subprocess_environments(tmp_path):
     assert [r["env_steps"] for r in rows] == [200, 400]  # of 50 steps each
     with pytest.raises(ValueError, match="multiple of --num-envs"):
         tiny_config(episodes_per_cycle=3, num_envs=2)
+
+
+def test_overlapped_rollouts_are_reproducible_and_resume(tmp_path, interrupted_run):
+    # 3 cycles per epoch, so that two of each epoch's cycles step while the last one's updates run
+    config = tiny_config(num_envs=2, overlap=1, cycles_per_epoch=3, steps=1200)
+    a = train(config, tmp_path / "a", progress_bar=False)
+    b = train(config, tmp_path / "b", progress_bar=False)
+    assert rows_without_wall_clock(a.progress_path) == rows_without_wall_clock(b.progress_path)
+    assert (a.dir / "rollouts.csv").read_text() == (b.dir / "rollouts.csv").read_text()
+    rows = read_progress(a.progress_path)
+    assert [r["episodes"] for r in rows] == [6, 12, 18, 24] and rows[-1]["updates"] == 60
+    plain = train(tiny_config(num_envs=2, cycles_per_epoch=3, steps=1200), tmp_path / "plain", progress_bar=False)
+    assert rows_without_wall_clock(plain.progress_path) != rows_without_wall_clock(a.progress_path)  # one cycle behind
+    interrupted_run(config, tmp_path / "cut")
+    resumed = train(config, tmp_path / "cut", resume=True, progress_bar=False)
+    assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(a.progress_path)
+
+
+def test_a_policy_snapshot_acts_as_the_actor_did_before_the_updates():
+    agent = DDPG(10, 3, 4, TrainConfig.for_task("fetch-reach", hidden=16, layers=1))
+    rng = np.random.default_rng(0)
+    obs, goal = rng.normal(size=(5, 10)), rng.normal(size=(5, 3))
+    before, snapshot = agent.act(obs, goal), agent.policy_snapshot()
+    for _ in range(3):
+        batch = {"obs": rng.normal(size=(32, 10)), "next_obs": rng.normal(size=(32, 10)), "goal": rng.normal(size=(32, 3)),
+                 "action": rng.uniform(-1, 1, (32, 4)), "reward": (rng.random(32) < 0.3).astype(np.float32)}
+        agent.update(batch)
+    assert not np.allclose(agent.act(obs, goal), before)
+    np.testing.assert_array_equal(snapshot(obs, goal), before)
+
+
+def test_overlap_needs_every_rollout_of_a_cycle_in_a_subprocess():
+    for kw in (dict(), dict(num_envs=2, episodes_per_cycle=4), dict(num_envs=1, episodes_per_cycle=1)):
+        with pytest.raises(ValueError, match="--overlap 1 .* needs --num-envs equal to --episodes-per-cycle"):
+            tiny_config(overlap=1, **kw)
 
 
 def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, interrupted_run):
