@@ -66,15 +66,23 @@ class EpisodeBuffer:
         span = self.length[ep] - t
         return t + 1 + np.floor(rng.random(len(t)) * span).astype(np.int64)
 
-    def sample(self, batch_size: int, rng: np.random.Generator, relabel_prob: float, task) -> dict:
+    def sample(self, batch_size: int, rng: np.random.Generator, relabel_prob: float, task,
+               relabel_other: float = 0.0) -> dict:
         """A minibatch with goals relabelled by ``future`` with probability ``relabel_prob``,
-        rewarded by ``task.compute_reward`` on the relabelled goals."""
-        if not 0.0 <= relabel_prob <= 1.0:
-            raise ValueError(f"relabel_prob must be in [0, 1], got {relabel_prob}")
+        with probability ``relabel_other`` by the achieved goal of a transition drawn from the
+        whole buffer (spitis/mrl's ``achieved`` mix: mostly a goal this episode never reached),
+        else kept as the behaviour goal; rewarded by ``task.compute_reward`` on the goals."""
+        if not (0.0 <= relabel_prob <= 1.0 and 0.0 <= relabel_other <= 1.0 - relabel_prob + 1e-12):
+            raise ValueError(f"relabel_prob ({relabel_prob}) and relabel_other ({relabel_other}) must be "
+                             "probabilities summing to at most 1")
         ep, t = self.sample_transitions(batch_size, rng)
         future = self.future_steps(ep, t, rng)
-        relabel = rng.random(batch_size) < relabel_prob
-        goal = np.where(relabel[:, None], self.ag[ep, future], self.behavior_goal[ep])
+        u = rng.random(batch_size)
+        goal = np.where((u < relabel_prob)[:, None], self.ag[ep, future], self.behavior_goal[ep])
+        if relabel_other > 0:  # (no extra draws otherwise: runs without it are unchanged)
+            other = (u >= relabel_prob) & (u < relabel_prob + relabel_other)
+            other_ep, other_t = self.sample_transitions(batch_size, rng)
+            goal = np.where(other[:, None], self.ag[other_ep, other_t + 1], goal)
         ag_next = self.ag[ep, t + 1]
         return {
             "obs": self.obs[ep, t],

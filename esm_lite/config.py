@@ -32,6 +32,7 @@ class TrainConfig:
     batch_size: int = _f(256, "minibatch size (Table II)", low=1)
     buffer_size: int = _f(1_000_000, "replay capacity in transitions (Table I)", low=1)
     relabel_prob: float = _f(0.8, "probability of relabelling a sampled goal with a future achieved goal (HER)", low=0.0, high=1.0)
+    relabel_other: float = _f(0.0, "probability of relabelling a sampled goal with the achieved goal of a transition drawn from the whole buffer (spitis/mrl's 'achieved' mix); with --relabel-prob at most 1 in all, the rest keep the behaviour goal", low=0.0, high=1.0)
     hidden: int = _f(256, "width of each hidden layer", low=1)
     layers: int = _f(3, "hidden layers in every network", low=1)
     actor_lr: float = _f(1e-3, "actor learning rate (Table II)", low=0.0, low_open=True)
@@ -105,6 +106,9 @@ class TrainConfig:
             raise ValueError(f"--overlap 1 steps a cycle's rollouts in subprocesses while the updates run: it needs "
                              f"--num-envs equal to --episodes-per-cycle ({self.episodes_per_cycle}) and above 1, "
                              f"got --num-envs {self.num_envs}")
+        if self.relabel_prob + self.relabel_other > 1 + 1e-12:
+            raise ValueError(f"--relabel-prob ({self.relabel_prob}) + --relabel-other ({self.relabel_other}) "
+                             "must not exceed 1: they are shares of one minibatch")
         if self.k > self.n:
             raise ValueError(f"--k ({self.k}) must not exceed --n ({self.n}): U is a subset of the n sampled transitions")
         if self.goals.startswith("esm") and self.critic != "successor":

@@ -49,6 +49,35 @@ def test_no_relabelling_keeps_behaviour_goal():
     np.testing.assert_array_equal(batch["goal"], buffer.behavior_goal[batch["ep"]])
 
 
+def test_relabel_other_draws_goals_achieved_anywhere_in_the_buffer():
+    rng = np.random.default_rng(4)
+    buffer = EpisodeBuffer(6, 5, 4, 3, 2)
+    fill(buffer, 6, rng)
+    stored = {tuple(g) for e in range(6) for g in buffer.ag[e, 1 : buffer.length[e] + 1]}
+    batch = buffer.sample(600, rng, relabel_prob=0.0, task=get_task("fetch-reach"), relabel_other=1.0)
+    assert all(tuple(g) in stored for g in batch["goal"])
+    own = [any((buffer.ag[e, : buffer.length[e] + 1] == g).all(axis=1)) for e, g in zip(batch["ep"], batch["goal"])]
+    assert 0.05 < np.mean(own) < 0.5  # mostly another episode's goal, and rewarded as such
+    mixed = buffer.sample(3000, rng, relabel_prob=0.5, task=get_task("fetch-reach"), relabel_other=0.3)
+    kept = (mixed["goal"] == buffer.behavior_goal[mixed["ep"]]).all(axis=1).mean()
+    assert abs(kept - 0.2) < 0.04
+    with pytest.raises(ValueError, match="summing to at most 1"):
+        buffer.sample(10, rng, relabel_prob=0.8, task=get_task("fetch-reach"), relabel_other=0.3)
+
+
+def test_without_relabel_other_a_sample_draws_what_it_always_drew():
+    # the draws of the runs stored before relabel_other existed: transitions, future steps, one
+    # uniform per goal; nothing more, so that those runs reproduce
+    buffer = EpisodeBuffer(6, 5, 4, 3, 2)
+    fill(buffer, 6, np.random.default_rng(5))
+    rng, expected = np.random.default_rng(6), np.random.default_rng(6)
+    buffer.sample(50, rng, 0.8, get_task("fetch-reach"))
+    ep, t = buffer.sample_transitions(50, expected)
+    buffer.future_steps(ep, t, expected)
+    expected.random(50)
+    assert rng.bit_generator.state == expected.bit_generator.state
+
+
 def test_wrap_around_overwrites_oldest_episode():
     rng = np.random.default_rng(3)
     buffer = EpisodeBuffer(3, 4, 4, 3, 2)
