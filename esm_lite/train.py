@@ -324,8 +324,8 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                                for _ in range(agent.batches_per_update)]
                     losses.append(agent.update(*batches))
                     counters["updates"] += 1
-                    if pending is not None:  # a fixed number of env steps per update: the same rows every run
-                        pending.advance(-(-pool.max_episode_steps // n_updates))
+                    if pending is not None:  # one env step per update, so that none waits (steps left over run
+                        pending.advance(1)  # at the next cycle's start); by count, so the same rows every run
                 if config.target_update == "cycle":
                     agent.update_targets()
             counters["epoch"] += 1
