@@ -27,6 +27,7 @@ class EpisodeBuffer:
         self.length = np.zeros(capacity, np.int64)
         self.n_stored = 0  # episodes held now (<= capacity)
         self.n_added = 0  # episodes ever added; the next one goes to n_added % capacity
+        self._moved = None  # (threshold, n_added when measured, per-slot flags): see moved()
 
     def __len__(self) -> int:
         return self.n_stored
@@ -51,12 +52,14 @@ class EpisodeBuffer:
         self.n_added += 1
         self.n_stored = min(self.n_stored + 1, self.capacity)
 
-    def sample_transitions(self, batch_size: int, rng: np.random.Generator):
-        """Uniform over stored transitions: episode indices and time steps, each (B,)."""
+    def sample_transitions(self, batch_size: int, rng: np.random.Generator, episode_weights=None):
+        """Uniform over stored transitions (or, with ``episode_weights`` (n_stored,), each
+        episode's transitions weighted by its weight): episode indices and time steps, each (B,)."""
         if self.n_stored == 0:
             raise ValueError("the buffer is empty: store an episode before sampling")
         lengths = self.length[: self.n_stored]
-        ep = rng.choice(self.n_stored, size=batch_size, p=lengths / lengths.sum())
+        mass = lengths if episode_weights is None else lengths * episode_weights
+        ep = rng.choice(self.n_stored, size=batch_size, p=mass / mass.sum())
         t = np.floor(rng.random(batch_size) * lengths[ep]).astype(np.int64)
         return ep, t
 
@@ -67,15 +70,23 @@ class EpisodeBuffer:
         return t + 1 + np.floor(rng.random(len(t)) * span).astype(np.int64)
 
     def sample(self, batch_size: int, rng: np.random.Generator, relabel_prob: float, task,
-               relabel_other: float = 0.0) -> dict:
+               relabel_other: float = 0.0, moved_weight: float = 1.0) -> dict:
         """A minibatch with goals relabelled by ``future`` with probability ``relabel_prob``,
         with probability ``relabel_other`` by the achieved goal of a transition drawn from the
         whole buffer (spitis/mrl's ``achieved`` mix: mostly a goal this episode never reached),
-        else kept as the behaviour goal; rewarded by ``task.compute_reward`` on the goals."""
+        else kept as the behaviour goal; rewarded by ``task.compute_reward`` on the goals.
+        Episodes whose achieved goal moved farther than ``task.distance_threshold`` (on Fetch,
+        those that moved a block) are drawn ``moved_weight`` times as often as the others (a
+        simple form of Zhao and Tresp's energy-based prioritisation; 1: uniform, as HER)."""
         if not (0.0 <= relabel_prob <= 1.0 and 0.0 <= relabel_other <= 1.0 - relabel_prob + 1e-12):
             raise ValueError(f"relabel_prob ({relabel_prob}) and relabel_other ({relabel_other}) must be "
                              "probabilities summing to at most 1")
-        ep, t = self.sample_transitions(batch_size, rng)
+        if moved_weight <= 0:
+            raise ValueError(f"moved_weight must be positive, got {moved_weight}")
+        weights = None
+        if moved_weight != 1.0:  # (no other draws otherwise: runs without it are unchanged)
+            weights = np.where(self.moved(task.distance_threshold), moved_weight, 1.0)
+        ep, t = self.sample_transitions(batch_size, rng, weights)
         future = self.future_steps(ep, t, rng)
         u = rng.random(batch_size)
         goal = np.where((u < relabel_prob)[:, None], self.ag[ep, future], self.behavior_goal[ep])
@@ -101,6 +112,19 @@ class EpisodeBuffer:
         from where it started (``goal_moved``); on Fetch push, whether the block moved."""
         return goal_moved(self.ag[: self.n_stored], self.length[: self.n_stored], threshold)
 
+    def moved(self, threshold: float) -> np.ndarray:
+        """``goal_moved`` of every stored episode, kept up to date as episodes are added
+        (each episode is measured once)."""
+        cache = self._moved
+        if cache is None or cache[0] != threshold:
+            cache = (threshold, 0, np.zeros(self.capacity, bool))
+        _, done, flags = cache
+        new = [i % self.capacity for i in range(max(done, self.n_added - self.capacity), self.n_added)]
+        if new:
+            flags[new] = goal_moved(self.ag[new], self.length[new], threshold)
+        self._moved = (threshold, self.n_added, flags)
+        return flags[: self.n_stored]
+
     def sample_achieved_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """n achieved goals phi_o(s) drawn uniformly over the stored states (the next state of
         a uniformly drawn transition)."""
@@ -118,6 +142,7 @@ class EpisodeBuffer:
         for k, v in state["arrays"].items():
             getattr(self, k)[:n] = v
         self.n_stored, self.n_added = n, state["n_added"]
+        self._moved = None  # measured again from the loaded episodes
 
 
 def goal_moved(ag: np.ndarray, length: np.ndarray, threshold: float) -> np.ndarray:

@@ -32,6 +32,7 @@ class TrainConfig:
     batch_size: int = _f(256, "minibatch size (Table II)", low=1)
     buffer_size: int = _f(1_000_000, "replay capacity in transitions (Table I)", low=1)
     relabel_prob: float = _f(0.8, "probability of relabelling a sampled goal with a future achieved goal (HER)", low=0.0, high=1.0)
+    moved_weight: float = _f(1.0, "how many times as often minibatches draw episodes whose achieved goal moved farther than delta_g (on Fetch: that moved a block) as the others; a simple energy-based prioritisation (Zhao and Tresp 2018); 1: uniform, as HER", low=0.0, low_open=True)
     relabel_other: float = _f(0.0, "probability of relabelling a sampled goal with the achieved goal of a transition drawn from the whole buffer (spitis/mrl's 'achieved' mix); with --relabel-prob at most 1 in all, the rest keep the behaviour goal", low=0.0, high=1.0)
     hidden: int = _f(256, "width of each hidden layer", low=1)
     layers: int = _f(3, "hidden layers in every network", low=1)

@@ -320,7 +320,8 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     # (goals chosen and the first step started here, before any update)
                     pending = InProgress(rollout_steps(pool, task, agent.policy_snapshot(), seeds, choose, rng))
                 for _ in range(n_updates):
-                    batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task, config.relabel_other)
+                    batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task, config.relabel_other,
+                                             config.moved_weight)
                                for _ in range(agent.batches_per_update)]
                     losses.append(agent.update(*batches))
                     counters["updates"] += 1

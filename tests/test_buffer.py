@@ -78,6 +78,29 @@ def test_without_relabel_other_a_sample_draws_what_it_always_drew():
     assert rng.bit_generator.state == expected.bit_generator.state
 
 
+def test_moved_weight_draws_episodes_that_moved_their_goal_that_much_more_often():
+    task = get_task("fetch-push")  # delta_g 0.05
+    buffer = EpisodeBuffer(4, 5, 4, 3, 2)
+    rng = np.random.default_rng(7)
+    for e in range(6):  # 6 episodes into 4 slots: the first two are overwritten
+        ag = np.zeros((6, 3), np.float32)
+        ag[3:, 0] = 0.1 if e in (1, 4) else 0.01  # episodes 1 and 4 move their goal 10 cm, the others 1 cm
+        buffer.store_episode(rng.normal(size=(6, 4)), ag, rng.normal(size=(5, 2)), np.zeros(3), np.zeros(3), False)
+    slot_of_4 = 4 % 4
+    np.testing.assert_array_equal(buffer.moved(0.05), np.arange(4) == slot_of_4)  # episode 1 was overwritten
+    batch = buffer.sample(8000, rng, 0.8, task, moved_weight=9.0)
+    share = np.mean(batch["ep"] == slot_of_4)
+    assert abs(share - 9 / 12) < 0.03  # weights 9, 1, 1, 1 over episodes of equal length
+    uniform = buffer.sample(8000, rng, 0.8, task)
+    assert abs(np.mean(uniform["ep"] == slot_of_4) - 0.25) < 0.03
+    ag = np.zeros((6, 3), np.float32)
+    ag[3:, 0] = 0.2
+    buffer.store_episode(rng.normal(size=(6, 4)), ag, rng.normal(size=(5, 2)), np.zeros(3), np.zeros(3), False)
+    assert buffer.moved(0.05).tolist() == [True, False, True, False]  # the seventh episode went to slot 6 % 4
+    with pytest.raises(ValueError, match="moved_weight must be positive"):
+        buffer.sample(10, rng, 0.8, task, moved_weight=0.0)
+
+
 def test_wrap_around_overwrites_oldest_episode():
     rng = np.random.default_rng(3)
     buffer = EpisodeBuffer(3, 4, 4, 3, 2)

@@ -124,6 +124,15 @@ def test_overlapped_rollouts_are_reproducible_and_resume(tmp_path, interrupted_r
     assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(a.progress_path)
 
 
+def test_push_with_the_relabelling_and_priority_options_resumes_exactly(tmp_path, interrupted_run):
+    config = tiny_config("fetch-push", moved_weight=5.0, relabel_other=0.2, relabel_prob=0.6, steps=400)
+    full = train(config, tmp_path / "full", progress_bar=False)
+    interrupted_run(config, tmp_path / "cut", epoch=3)
+    resumed = train(config, tmp_path / "cut", resume=True, progress_bar=False)
+    assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(full.progress_path)
+    assert all(0 <= r["goal_moved"] <= 1 for r in read_progress(full.progress_path))
+
+
 def test_a_policy_snapshot_acts_as_the_actor_did_before_the_updates():
     agent = DDPG(10, 3, 4, TrainConfig.for_task("fetch-reach", hidden=16, layers=1))
     rng = np.random.default_rng(0)
