@@ -288,7 +288,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                 cycle_steps = 0
                 choose = lambda desired, first_obs: selector.behavior_goals(  # noqa: E731
                     desired, buffer, agent, rng, start_obs=first_obs)
-                for r in range(rounds):
+                for _ in range(rounds):
                     if pending is not None:  # with --overlap: stepped during the last cycle's updates
                         episodes, pending = pending.finish(), None
                     else:
