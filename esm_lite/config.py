@@ -46,6 +46,7 @@ class TrainConfig:
     # Q and its action gradient are (1 - gamma) = 1/50 of theirs. With 1.0 here fetch-push did
     # not learn at all (test success flat at 0.1 for 121k steps, seed 0).
     action_l2: float = _f(0.02, "weight of the actor's action L2 penalty (Table II)", low=0.0)
+    random_steps: int = _f(0, "the first env steps of a run taken with uniformly random actions (whole rollouts; spitis/mrl: 10,000 on Fetch); updates run as usual", low=0)
     noise_eps: float = _f(0.2, "std of Gaussian exploration noise, as a fraction of the action range (Table II)", low=0.0)
     random_eps: float = _f(0.3, "probability of a uniformly random exploration action (Table II)", low=0.0, high=1.0)
     layer_norm: int = _f(0, "1: a LayerNorm before each hidden ReLU of the critic (psi and phi for the successor critic)", choices=(0, 1))

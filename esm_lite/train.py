@@ -105,15 +105,22 @@ class EnvPool:
                 env.close()
 
 
-def rollout(pool: EnvPool, task: Task, agent: DDPG, seeds, choose_goals, rng=None) -> dict:
+def rollout(pool: EnvPool, task: Task, agent: DDPG, seeds, choose_goals, rng=None, act=None) -> dict:
     """Run one episode in each env of the pool side by side, pursuing the goals
     ``choose_goals(desired, first_obs)`` returns. With ``rng`` the agent explores; without,
     it acts deterministically.
 
     A rollout ends at the time limit, or, on tasks with ``end_on_success``, at the step
-    its goal is reached. Success is the goal being reached at the last step.
+    its goal is reached. Success is the goal being reached at the last step. ``act``
+    replaces ``agent.act`` (e.g. ``random_actions`` during ``--random-steps``).
     """
-    return InProgress(rollout_steps(pool, task, agent.act, seeds, choose_goals, rng)).finish()
+    return InProgress(rollout_steps(pool, task, act or agent.act, seeds, choose_goals, rng)).finish()
+
+
+def random_actions(act_dim: int, max_action: float):
+    """An ``act`` of uniformly random actions in [-max_action, max_action]^act_dim (the first
+    ``--random-steps`` env steps of a run)."""
+    return lambda obs, goals, rng: rng.uniform(-max_action, max_action, (len(obs), act_dim)).astype(np.float32)
 
 
 class InProgress:
@@ -252,6 +259,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
 def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, resume, progress_bar) -> Run:
     """The body of ``train``, with its environment pools made (and closed by ``train``)."""
     agent = make_agent(config, pool.probe)
+    explore = random_actions(agent.act_dim, agent.max_action)  # the first --random-steps env steps
     selector = make_selector(config.goals, config)
     T = pool.max_episode_steps
     space = pool.observation_space
@@ -293,7 +301,8 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                         episodes, pending = pending.finish(), None
                     else:
                         seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
-                        episodes = rollout(pool, task, agent, seeds, choose, rng)
+                        act = explore if counters["env_steps"] < config.random_steps else None
+                        episodes = rollout(pool, task, agent, seeds, choose, rng, act)
                     for i, L in enumerate(episodes["length"]):
                         buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
                                              episodes["actions"][i, :L], episodes["goals"][i],
@@ -318,7 +327,8 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     # the next cycle's rollouts step while these updates run, with the actor as it is now
                     seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
                     # (goals chosen and the first step started here, before any update)
-                    pending = InProgress(rollout_steps(pool, task, agent.policy_snapshot(), seeds, choose, rng))
+                    act = explore if counters["env_steps"] < config.random_steps else agent.policy_snapshot()
+                    pending = InProgress(rollout_steps(pool, task, act, seeds, choose, rng))
                 for _ in range(n_updates):
                     batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task, config.relabel_other,
                                              config.moved_weight)

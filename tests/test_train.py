@@ -133,6 +133,24 @@ def test_push_with_the_relabelling_and_priority_options_resumes_exactly(tmp_path
     assert all(0 <= r["goal_moved"] <= 1 for r in read_progress(full.progress_path))
 
 
+def test_random_steps_act_uniformly_then_the_policy_takes_over(tmp_path, monkeypatch):
+    import esm_lite.train as train_module
+
+    seen = []
+    real = train_module.rollout_steps
+
+    def spy(pool, task, act, *args, **kwargs):
+        seen.append(getattr(act, "__self__", None) is not None)  # True: a bound DDPG.act
+        return real(pool, task, act, *args, **kwargs)
+
+    monkeypatch.setattr(train_module, "rollout_steps", spy)
+    run = train(tiny_config(random_steps=200, steps=400), tmp_path / "run", progress_bar=False)
+    training = seen[0::2]  # each epoch: one training cycle of 2 rollouts side by side, then the evaluation
+    assert training == [False, False, True, True] and all(seen[1::2])  # evaluation always acts with the policy
+    with open(run.rollouts_path) as fh:
+        assert len(list(csv.DictReader(fh))) == 8
+
+
 def test_a_policy_snapshot_acts_as_the_actor_did_before_the_updates():
     agent = DDPG(10, 3, 4, TrainConfig.for_task("fetch-reach", hidden=16, layers=1))
     rng = np.random.default_rng(0)
