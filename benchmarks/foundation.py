@@ -4,6 +4,7 @@
     python benchmarks/foundation.py umaze        # point-umaze, UVFA, seeds 0-4, 40,000 steps
     python benchmarks/foundation.py umaze --critic successor   # the same with the successor Q-net
     python benchmarks/foundation.py push         # fetch-push, 300,000 steps, 1 seed (long: run with nohup)
+    python benchmarks/foundation.py push-large   # fetch-push at the published result's scale, 3 seeds (for a GPU machine)
     python benchmarks/foundation.py throughput   # training env steps/s against env and update costs: --num-envs 1, 2, 2 with --overlap 1
     python benchmarks/foundation.py race         # fetch-reach: wall-clock to 0.9, esm_lite beside SB3 TD3+HER
     python benchmarks/foundation.py costs        # seconds per 1,000 env steps of training, per task and critic
@@ -33,9 +34,23 @@ DATA = Path(__file__).resolve().parents[1] / "data" / "benchmarks"
 REPORT_SEEDS = (0, 1, 2, 3, 4)  # the maze defaults were tuned on seeds 100-102, never on these
 
 
+# fetch-push at the scale of the published single-machine result (spitis/mrl: about 0.85 test success at 250k
+# env steps), as far as esm_lite's settings can state it: 8 environments in subprocesses stepping while the
+# updates run, batch 2000 every 2 env steps, 3x512 critic with LayerNorm, action L2 0.01 on the -1/0 scale (0.0002
+# on returns in [0, 1]), 20 % random actions, 10k random initial steps, targets at 0.05 every 10 updates (about
+# 0.995 per update), half future and 30 % buffer-wide achieved goals in the relabelling mix. About 40 times the
+# gradient compute per env step of the defaults: some 10 hours per run on this 2-core CPU (not run here), minutes
+# of updates on a GPU (--device auto picks it).
+PUSH_LARGE = dict(episodes_per_cycle=8, num_envs=8, overlap=1, updates_per_step=0.5, batch_size=2000, hidden=512,
+                  layer_norm=1, action_l2=0.0002, random_eps=0.2, random_steps=10_000, polyak=0.995,
+                  relabel_prob=0.5, relabel_other=0.3, eval_every=5000)
+
+
 def sweeps(critic: str = "uvfa") -> dict[str, Sweep]:
     """The benchmarks as sweep declarations (each one ``python -m esm_lite sweep`` command)."""
     return {
+        "push-large": Sweep(str(DATA / "fetch-push" / "large-scale"),
+                            dict(task="fetch-push", critic=critic, steps=300_000, **PUSH_LARGE), seeds=(0, 1, 2)),
         "reach": Sweep(str(DATA / "fetch-reach"), dict(task="fetch-reach", critic=critic, steps=5000)),
         "umaze": Sweep(str(DATA / "point-umaze"), dict(task="point-umaze", critic=critic, steps=40_000),
                        seeds=REPORT_SEEDS),
@@ -157,7 +172,7 @@ def race(seeds=(0, 1, 2), num_envs=(1, 2)) -> None:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("which", choices=["reach", "umaze", "push", "throughput", "race", "costs"])
+    parser.add_argument("which", choices=["reach", "umaze", "push", "push-large", "throughput", "race", "costs"])
     parser.add_argument("--task", default="fetch-push", help="task of the throughput benchmark")
     parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach, umaze and push")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
