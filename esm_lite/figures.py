@@ -222,13 +222,26 @@ def fig2_budget(folder: str | Path) -> int:
     return int(max(read_progress(p)[-1]["env_steps"] for p in Path(folder).glob("*/seed*/progress.csv")))
 
 
-def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: float = 1.0):
+def trailing_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Each seed's (row's) mean over the last ``window`` points up to each point (fewer at the start)."""
+    sums = np.cumsum(np.pad(values, ((0, 0), (1, 0))), axis=1)
+    ends = np.arange(1, values.shape[1] + 1)
+    starts = np.maximum(ends - window, 0)
+    return (sums[:, ends] - sums[:, starts]) / (ends - starts)
+
+
+def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: float = 1.0, window_steps: int = 0,
+                  ylim=(-0.02, 1.02)):
     """Median and 25-75th percentile band per method, from data/fig2/TASK/: the paper's
     comparison (baselines on UVFA, ESM on the successor critic), and, when those runs exist,
     a second panel with every selector on the successor critic (the critic held fixed).
-    Values are divided by ``scale``."""
+    Values are divided by ``scale`` and, with ``window_steps``, each seed's averaged over the
+    last ``window_steps`` env steps (``trailing_mean`` on the step grid)."""
     folder = Path(data) / "fig2" / task
-    curves = {m: (x, v / scale, n) for m, (x, v, n) in curves_on_step_grid(folder, column).items()}
+    curves = {}
+    for m, (x, v, n) in curves_on_step_grid(folder, column).items():
+        window = max(1, round(window_steps / (x[1] - x[0]))) if window_steps and len(x) > 1 else 1
+        curves[m] = (x, trailing_mean(v / scale, window), n)
     planned = fig2_budget(folder)
     def is_esm(m):
         return method(m) is not None and (method(m).critic, method(m).goals, method(m).variant) == ("successor", "esm", "")
@@ -241,7 +254,7 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
     for ax, (name, methods) in zip(axes[0], panels):
         notes = {m: f", to {curves[m][0][-1] / 1e3:.1f}k: a seed stopped there" for m in methods
                  if curves[m][0][-1] < 0.98 * planned}
-        plot_median_band(ax, {m: curves[m] for m in methods}, ylabel, notes)
+        plot_median_band(ax, {m: curves[m] for m in methods}, ylabel, notes, ylim)
         ax.set_xlabel("environment steps (from the first evaluation every seed has)")
         ax.set_title(f"{name}\n{task}: median, 25-75th pct; {seeds_text({m: curves[m] for m in methods})} per method; "
                      f"budget {planned:,} steps per run", fontsize=9)
@@ -275,6 +288,19 @@ def fig2_explore(data: str | Path = DATA, task: str = FIG2_TASK):
     return _method_panel(data, task, "farthest_cell", "farthest cell reached, share of the path to G",
                          f"Exploration (lite): how far along the maze the training rollouts got "
                          f"(1 = the goal's cell, {goal_distance} cells from the start)", scale=goal_distance)
+
+
+def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
+    """Exploration on Fetch: the share of training rollouts whose achieved goal (the block)
+    moved farther than delta_g from where it started (progress.csv, goal_moved), per
+    selector, each seed averaged over the last 5,000 env steps (100 rollouts at the Fetch
+    defaults), from ``data/fig2/TASK/`` (benchmarks/fig2.py run --task fetch-push)."""
+    curves = curves_on_step_grid(Path(data) / "fig2" / task, "goal_moved")
+    top = max(0.1, 1.15 * max(float(np.percentile(v, 75, axis=0).max()) for _, v, _ in curves.values()))
+    return _method_panel(data, task, "goal_moved", "share of training rollouts that moved the block\n"
+                         "(each seed: mean over the last 5,000 env steps)",
+                         f"Exploration on {task}: how often the training rollouts moved the block more than delta_g",
+                         window_steps=5000, ylim=(-0.005, top))
 
 
 def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-collapse"):
@@ -345,7 +371,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 
 FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
-           "maze-defaults": maze_defaults, "critics": critics, "raw-heads": raw_heads}
+           "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads}
 
 
 def save(fig, path: str | Path) -> Path:

@@ -51,6 +51,35 @@ def test_fig2_and_fig4_are_drawn_from_data(tmp_path, name):
     assert main(["figure", name, "--task", "point-large", "--data", str(tmp_path), "--out", str(out)]) == 2
 
 
+def test_trailing_mean_averages_each_row_over_its_last_points():
+    from esm_lite.figures import trailing_mean
+    values = np.array([[0.0, 1.0, 2.0, 3.0, 4.0], [1.0, 1.0, 1.0, 1.0, 1.0]])
+    np.testing.assert_allclose(trailing_mean(values, 2), [[0.0, 0.5, 1.5, 2.5, 3.5], [1, 1, 1, 1, 1]])
+    np.testing.assert_array_equal(trailing_mean(values, 1), values)
+
+
+def test_fetch_explore_draws_how_often_the_block_moved(tmp_path):
+    from esm_lite.figures import fetch_explore
+    for name, share in (("uvfa-her", 0.02), ("uvfa-omega", 0.2)):
+        for seed in range(3):
+            folder = tmp_path / "fig2" / "fetch-push" / name / f"seed{seed}"
+            folder.mkdir(parents=True)
+            with open(folder / "progress.csv", "w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=COLUMNS + ["goal_moved"])
+                writer.writeheader()
+                for i in range(1, 21):
+                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i, "env_steps": 1000 * i,
+                                     "goal_moved": share * (i % 2) * 2})  # alternating 0 and 2 x share
+    fig = fetch_explore(data=tmp_path)
+    ax = fig.axes[0]
+    assert ax.get_ylim()[0] < 0 < 0.2 < ax.get_ylim()[1] < 1  # from 0, scaled to the data
+    omega = [line for line in ax.get_lines() if "OMEGA" in line.get_label()][0]
+    assert abs(omega.get_ydata()[-1] - 0.2) < 0.03  # the 5,000-step mean of 0, 0.4, 0, 0.4, ...
+    assert "3 seeds" in ax.get_title()
+    with pytest.raises(FileNotFoundError):
+        fetch_explore(data=tmp_path / "none")
+
+
 def write_runs(root, task, critic, seeds, steps, figure="fig3"):
     for seed in range(seeds):
         folder = root / figure / task / critic / f"seed{seed}"
