@@ -101,11 +101,10 @@ def throughput(task_name: str = "fetch-push", steps: int = 5000, num_envs=(1, 2)
     torch.set_num_threads(1)
     env = get_task(task_name).make_env()
     rate = env_step_rate(task_name)
-    variants = [(n, 0) for n in num_envs] + [(n, 1) for n in num_envs if overlap and n > 1]
+    per_cycle = TrainConfig.for_task(task_name).episodes_per_cycle  # --overlap needs all of a cycle's rollouts at once
+    variants = [(n, 0) for n in num_envs] + [(n, 1) for n in num_envs if overlap and 1 < n == per_cycle]
     for n_envs, lap in variants:
         config = TrainConfig.for_task(task_name, steps=steps, seed=0, num_envs=n_envs, overlap=lap)
-        if lap and config.episodes_per_cycle != n_envs:
-            continue
         cost = update_cost(config, env)
         out = Path("/tmp") / f"esm-throughput-{task_name}-{time.time_ns()}"
         rows = read_progress(train(config, out, progress_bar=False).progress_path)
@@ -116,7 +115,8 @@ def throughput(task_name: str = "fetch-push", steps: int = 5000, num_envs=(1, 2)
               f"{cost * 1e3:.2f} ms ({config.hidden}x{config.layers}, batch {config.batch_size})")
         print(f"  training {env_steps:,.0f} env steps + {updates:,.0f} updates + {test_steps:,.0f} "
               f"evaluation steps in {wall:.1f} s = {env_steps / wall:,.0f} env steps/s")
-        print(f"  the sum of bare costs (one env, stepped in turn) is {floor:.1f} s; training takes {wall / floor:.2f}x that")
+        print(f"  the sum of bare costs (one env, stepped in turn, then the updates: no overlap) is {floor:.1f} s; "
+              f"training takes {wall / floor:.2f}x that")
 
 
 def costs(tasks=("point-smaze", "ant-umaze", "fetch-reach", "fetch-push", "fetch-pick-place", "fetch-pick-place-air",

@@ -85,7 +85,7 @@ class EpisodeBuffer:
             raise ValueError(f"moved_weight must be positive, got {moved_weight}")
         weights = None
         if moved_weight != 1.0:  # (no other draws otherwise: runs without it are unchanged)
-            weights = np.where(self.moved(task.distance_threshold), moved_weight, 1.0)
+            weights = np.where(self.moved(task.distance_threshold, task.goal_blocks), moved_weight, 1.0)
         ep, t = self.sample_transitions(batch_size, rng, weights)
         future = self.future_steps(ep, t, rng)
         u = rng.random(batch_size)
@@ -107,22 +107,22 @@ class EpisodeBuffer:
             "t": t,
         }
 
-    def goal_moved(self, threshold: float) -> np.ndarray:
+    def goal_moved(self, threshold: float, blocks: int = 1) -> np.ndarray:
         """Per stored episode: whether its achieved goal ever got farther than ``threshold``
         from where it started (``goal_moved``); on Fetch push, whether the block moved."""
-        return goal_moved(self.ag[: self.n_stored], self.length[: self.n_stored], threshold)
+        return goal_moved(self.ag[: self.n_stored], self.length[: self.n_stored], threshold, blocks)
 
-    def moved(self, threshold: float) -> np.ndarray:
+    def moved(self, threshold: float, blocks: int = 1) -> np.ndarray:
         """``goal_moved`` of every stored episode, kept up to date as episodes are added
         (each episode is measured once)."""
         cache = self._moved
-        if cache is None or cache[0] != threshold:
-            cache = (threshold, 0, np.zeros(self.capacity, bool))
+        if cache is None or cache[0] != (threshold, blocks):
+            cache = ((threshold, blocks), 0, np.zeros(self.capacity, bool))
         _, done, flags = cache
         new = [i % self.capacity for i in range(max(done, self.n_added - self.capacity), self.n_added)]
         if new:
-            flags[new] = goal_moved(self.ag[new], self.length[new], threshold)
-        self._moved = (threshold, self.n_added, flags)
+            flags[new] = goal_moved(self.ag[new], self.length[new], threshold, blocks)
+        self._moved = ((threshold, blocks), self.n_added, flags)
         return flags[: self.n_stored]
 
     def sample_achieved_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -145,13 +145,16 @@ class EpisodeBuffer:
         self._moved = None  # measured again from the loaded episodes
 
 
-def goal_moved(ag: np.ndarray, length: np.ndarray, threshold: float) -> np.ndarray:
+def goal_moved(ag: np.ndarray, length: np.ndarray, threshold: float, blocks: int = 1) -> np.ndarray:
     """(E,) bool: whether episode i's achieved goals ag[i, 1 .. length[i]] ever lie farther than
     ``threshold`` from ag[i, 0] (rows past an episode's length are padding and are not read);
-    ``ag`` is (E, T + 1, goal_dim)."""
+    ``ag`` is (E, T + 1, goal_dim). With ``blocks`` > 1 the goal is that many equal parts (a
+    block each, ``Task.goal_blocks``) and it moved when any one part moved farther than ``threshold``."""
     ag, length = np.asarray(ag, dtype=float), np.asarray(length)
-    if ag.ndim != 3 or length.shape != ag.shape[:1]:
-        raise ValueError(f"ag must be (E, T + 1, goal_dim) and length (E,); got {ag.shape} and {length.shape}")
-    distance = np.linalg.norm(ag - ag[:, :1], axis=-1)  # (E, T + 1)
+    if ag.ndim != 3 or length.shape != ag.shape[:1] or ag.shape[-1] % blocks:
+        raise ValueError(f"ag must be (E, T + 1, goal_dim) with goal_dim a multiple of blocks ({blocks}) and "
+                         f"length (E,); got {ag.shape} and {length.shape}")
+    parts = (ag - ag[:, :1]).reshape(*ag.shape[:2], blocks, -1)
+    distance = np.linalg.norm(parts, axis=-1).max(axis=-1)  # (E, T + 1): the farthest-moved part
     inside = np.arange(ag.shape[1])[None] <= length[:, None]
     return ((distance > threshold) & inside).any(axis=1)

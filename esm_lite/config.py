@@ -24,7 +24,7 @@ class TrainConfig:
     seed: int = _f(0, "random seed of networks, exploration, sampling and environment resets", low=0)
     episodes_per_cycle: int = _f(2, "rollouts collected per cycle, stepped side by side", low=1)
     num_envs: int = _f(1, "1: a cycle's rollouts step side by side in this process; N > 1: in rounds of N environments, each in a subprocess of its own (gymnasium's AsyncVectorEnv), so that stepping runs in parallel; --episodes-per-cycle must be a multiple of N, and N = --episodes-per-cycle gives the rows of 1", low=1)
-    overlap: int = _f(0, "1: the next cycle's rollouts step in their subprocesses while this cycle's updates run, acting with the actor as it was before them (one cycle behind; needs --num-envs = --episodes-per-cycle > 1); 0: collect, then update, as Alg. 1", choices=(0, 1))
+    overlap: int = _f(0, "1: the next cycle's rollouts step in their subprocesses while this cycle's updates run, their behaviour goals chosen and their actions taken with the networks as they were before those updates (one cycle behind, across epochs too; needs --num-envs = --episodes-per-cycle > 1); 0: collect, then update, as Alg. 1", choices=(0, 1))
     cycles_per_epoch: int = _f(10, "cycles per epoch; an evaluation follows each epoch (unless --eval-every is set)", low=1)
     eval_every: int = _f(0, "if > 0: an epoch ends, and evaluation runs, once it has this many env steps, instead of after --cycles-per-epoch cycles (evenly spaced evaluations however short the rollouts; training is unchanged)", low=0)
     updates_per_cycle: int = _f(40, "gradient updates after each cycle's rollouts (unless --updates-per-step is set)", low=0)
@@ -57,7 +57,7 @@ class TrainConfig:
     unit_features: int = _f(1, "1: psi and phi on the unit sphere, Q a cosine (stable); 0: the raw inner product (diverged here)", choices=(0, 1))
     grad_clip: float = _f(1.0, "norm bound of each successor block's one-step gradient (the constrained update, Sec. V-B); with --clip-uvfa 1, of the UVFA critic's step too", low=0.0, low_open=True)
     # the two settings of a matched Fig. 3: the same gradient bound and the same samples for both critics
-    clip_uvfa: int = _f(0, "1: the UVFA critic's step is bounded in norm by --grad-clip, as each successor block's is; 0: unbounded, as in DDPG+HER (every run stored before this setting)", choices=(0, 1))
+    clip_uvfa: int = _f(0, "1: the UVFA critic's gradient (both critics' together with --twin-q) is clipped to norm --grad-clip before each step, as each successor block's is; 0: not clipped, as in DDPG+HER (every run stored before this setting)", choices=(0, 1))
     successor_batches: int = _f(2, "minibatches per successor update: 2, psi and phi each step on a minibatch of its own (Alg. 1 lines 12-17); 1: both on the same one, the samples a UVFA update sees", choices=(1, 2))
     n: int = _f(128, "ESM: transitions sampled for the similarity matrix F (Alg. 2 line 1; Table I scope 32-256)", low=1)
     k: int = _f(16, "ESM: size of the diverse transition set U (Alg. 2 line 6; Table I scope 8-32)", low=1)
@@ -108,6 +108,12 @@ class TrainConfig:
             raise ValueError(f"--overlap 1 steps a cycle's rollouts in subprocesses while the updates run: it needs "
                              f"--num-envs equal to --episodes-per-cycle ({self.episodes_per_cycle}) and above 1, "
                              f"got --num-envs {self.num_envs}")
+        if self.clip_uvfa and self.critic != "uvfa":
+            raise ValueError("--clip-uvfa 1 bounds the UVFA critic's gradient; the successor critic's blocks are "
+                             "bounded by --grad-clip already: drop --clip-uvfa, or use --critic uvfa")
+        if self.successor_batches != 2 and self.critic != "successor":
+            raise ValueError("--successor-batches sets the successor critic's minibatches per update; the UVFA "
+                             "critic takes one: drop it, or use --critic successor")
         if self.relabel_prob + self.relabel_other > 1 + 1e-12:
             raise ValueError(f"--relabel-prob ({self.relabel_prob}) + --relabel-other ({self.relabel_other}) "
                              "must not exceed 1: they are shares of one minibatch")
@@ -124,7 +130,8 @@ class TrainConfig:
 
 
 # A matched comparison of the critics (Fig. 3 with benchmarks/fig3.py --matched): each critic's
-# setting that gives both the same gradient bound (--grad-clip) and the same samples per update
+# setting that gives both the same gradient bound (--grad-clip: on the UVFA critic's whole gradient,
+# on each successor block's in its own step) and the same samples per update (one minibatch)
 MATCHED = {"uvfa": {"clip_uvfa": 1}, "successor": {"successor_batches": 1}}
 
 

@@ -223,11 +223,20 @@ def fig2_budget(folder: str | Path) -> int:
 
 
 def trailing_mean(values: np.ndarray, window: int) -> np.ndarray:
-    """Each seed's (row's) mean over the last ``window`` points up to each point (fewer at the start)."""
-    sums = np.cumsum(np.pad(values, ((0, 0), (1, 0))), axis=1)
+    """Each seed's (row's) mean over the last ``window`` points up to each point (fewer at the
+    start), leaving out missing values (NaN: e.g. rows written before a column existed);
+    ``window`` 1 returns the values unchanged."""
+    values = np.asarray(values, dtype=float)
+    if window <= 1:
+        return values
+    known = ~np.isnan(values)
+    sums = np.cumsum(np.pad(np.where(known, values, 0.0), ((0, 0), (1, 0))), axis=1)
+    counts = np.cumsum(np.pad(known, ((0, 0), (1, 0))), axis=1)
     ends = np.arange(1, values.shape[1] + 1)
     starts = np.maximum(ends - window, 0)
-    return (sums[:, ends] - sums[:, starts]) / (ends - starts)
+    n = counts[:, ends] - counts[:, starts]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (sums[:, ends] - sums[:, starts]) / n, np.nan)
 
 
 def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: float = 1.0, window_steps: int = 0,
@@ -240,7 +249,7 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
     folder = Path(data) / "fig2" / task
     curves = {}
     for m, (x, v, n) in curves_on_step_grid(folder, column).items():
-        window = max(1, round(window_steps / (x[1] - x[0]))) if window_steps and len(x) > 1 else 1
+        window = max(1, round(window_steps / (x[1] - x[0]))) if window_steps and x[-1] > x[0] else 1
         curves[m] = (x, trailing_mean(v / scale, window), n)
     planned = fig2_budget(folder)
     def is_esm(m):
@@ -296,7 +305,7 @@ def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
     selector, each seed averaged over the last 5,000 env steps (100 rollouts at the Fetch
     defaults), from ``data/fig2/TASK/`` (benchmarks/fig2.py run --task fetch-push)."""
     curves = curves_on_step_grid(Path(data) / "fig2" / task, "goal_moved")
-    top = max(0.1, 1.15 * max(float(np.percentile(v, 75, axis=0).max()) for _, v, _ in curves.values()))
+    top = max(0.1, 1.15 * max(float(np.nanmax(np.nanpercentile(v, 75, axis=0))) for _, v, _ in curves.values()))
     return _method_panel(data, task, "goal_moved", "share of training rollouts that moved the block\n"
                          "(each seed: mean over the last 5,000 env steps)",
                          f"Exploration on {task}: how often the training rollouts moved the block more than delta_g",

@@ -98,7 +98,10 @@ class EnvPool:
 
     def close(self) -> None:
         if self.vector is not None:
-            self.vector.close()
+            try:  # a step may still be in flight (an --overlap run stopped during its updates)
+                self.vector.close()
+            except Exception:  # noqa: BLE001  (a worker already gone: stop them all)
+                self.vector.close(terminate=True)
             self.probe.close()
         else:
             for env in self.envs:
@@ -127,8 +130,9 @@ class InProgress:
     """A ``rollout_steps`` generator being driven: started (its goals chosen, its first step
     on the way) when made, ``advance(k)`` k steps further, ``finish()`` its episodes."""
 
-    def __init__(self, steps):
-        self.steps, self.episodes = steps, None
+    def __init__(self, steps, episodes: dict | None = None):
+        """``episodes``: a rollout already finished (from a checkpoint); ``steps`` is then None."""
+        self.steps, self.episodes = steps, episodes
         self.advance()
 
     def advance(self, k: int = 1) -> None:
@@ -252,8 +256,10 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     try:
         return _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, resume, progress_bar)
     finally:
-        pool.close()
-        test_pool.close()
+        try:
+            pool.close()
+        finally:
+            test_pool.close()
 
 
 def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, resume, progress_bar) -> Run:
@@ -268,6 +274,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
     counters = {"epoch": 0, "env_steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0}
     coverage = MazeCoverage(task) if "maze_map" in task.env_kwargs else None
     rows: list[dict] = []
+    pending = None  # with --overlap: the next cycle's rollouts, stepping while this cycle's updates run
     state = run.load_checkpoint() if resume else None
     if state is not None:
         agent.load_state_dict(state["agent"])
@@ -278,6 +285,8 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
         counters, rows = state["counters"], state["rows"]
         if coverage is not None and "visited" in state:
             coverage.visited = state["visited"]
+        if state.get("pending") is not None:  # --overlap: rollouts collected before the checkpoint, not yet stored
+            pending = InProgress(None, episodes=state["pending"])
     run.write_config(config, counters["wall_s"], "running", command)
     run.write_progress(rows)
     run.truncate_rollouts(counters["episodes"])
@@ -288,7 +297,6 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
     try:  # Alg. 1's epochs until the budget is spent; each epoch ends by writing the run folder
         while counters["env_steps"] < config.steps:
             losses, reached, moved, rollout_rows = [], [], [], []
-            pending = None  # with --overlap, the next cycle's rollouts in progress
             epoch_start = counters["env_steps"]
             for cycle in itertools.count():
                 if epoch_ends(config, cycle, counters["env_steps"] - epoch_start):
@@ -320,11 +328,11 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     counters["env_steps"] += steps
                     counters["episodes"] += pool.size
                     reached.extend(episodes["success"].tolist())
-                    moved.extend(goal_moved(episodes["ag"], episodes["length"], task.distance_threshold).tolist())
+                    moved.extend(goal_moved(episodes["ag"], episodes["length"], task.distance_threshold,
+                                            task.goal_blocks).tolist())
                     bar.update(steps)
                 n_updates = updates_after(config, cycle_steps, counters)
-                if config.overlap and not epoch_ends(config, cycle + 1, counters["env_steps"] - epoch_start):
-                    # the next cycle's rollouts step while these updates run, with the actor as it is now
+                if config.overlap:  # the next cycle's rollouts step while these updates run, with the actor as it is now
                     seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
                     # (goals chosen and the first step started here, before any update)
                     act = explore if counters["env_steps"] < config.random_steps else agent.policy_snapshot()
@@ -340,6 +348,8 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                 if config.target_update == "cycle":
                     agent.update_targets()
             counters["epoch"] += 1
+            if pending is not None:  # the next epoch's first rollouts: done before the evaluation, kept in the checkpoint
+                pending.finish()
             test_success = evaluate(test_pool, task, agent, config.seed)
             counters["wall_s"] = time.perf_counter() - start
             rows.append({
@@ -360,6 +370,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
             run.save_checkpoint({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
                                  "selector": selector.state_dict(), "rng": rng.bit_generator.state,
                                  "torch_rng": torch.get_rng_state(), "counters": dict(counters), "rows": rows,
+                                 "pending": pending.episodes if pending is not None else None,
                                  **({"visited": coverage.visited.copy()} if coverage is not None else {})})
             run.write_progress(rows)
             run.append_rollouts(rollout_rows)

@@ -86,6 +86,8 @@ def test_moved_weight_draws_episodes_that_moved_their_goal_that_much_more_often(
         ag = np.zeros((6, 3), np.float32)
         ag[3:, 0] = 0.1 if e in (1, 4) else 0.01  # episodes 1 and 4 move their goal 10 cm, the others 1 cm
         buffer.store_episode(rng.normal(size=(6, 4)), ag, rng.normal(size=(5, 2)), np.zeros(3), np.zeros(3), False)
+        if e == 2:  # measured before the wrap: slot 1 (episode 1) moved, and is overwritten later
+            assert buffer.moved(0.05).tolist() == [False, True, False]
     slot_of_4 = 4 % 4
     np.testing.assert_array_equal(buffer.moved(0.05), np.arange(4) == slot_of_4)  # episode 1 was overwritten
     batch = buffer.sample(8000, rng, 0.8, task, moved_weight=9.0)
@@ -99,6 +101,17 @@ def test_moved_weight_draws_episodes_that_moved_their_goal_that_much_more_often(
     assert buffer.moved(0.05).tolist() == [True, False, True, False]  # the seventh episode went to slot 6 % 4
     with pytest.raises(ValueError, match="moved_weight must be positive"):
         buffer.sample(10, rng, 0.8, task, moved_weight=0.0)
+
+
+def test_goal_moved_per_block_of_a_two_block_goal():
+    from esm_lite.buffer import goal_moved
+    ag = np.zeros((2, 3, 6))
+    ag[0, 2, [0, 3]] = 0.04  # both blocks 4 cm: together farther than 5 cm, but neither block is
+    ag[1, 2, 4] = 0.06  # the upper block 6 cm
+    np.testing.assert_array_equal(goal_moved(ag, np.array([2, 2]), 0.05, blocks=2), [False, True])
+    np.testing.assert_array_equal(goal_moved(ag, np.array([2, 2]), 0.05), [True, True])  # one 6-D goal
+    with pytest.raises(ValueError, match="multiple of blocks"):
+        goal_moved(ag[..., :5], np.array([2, 2]), 0.05, blocks=2)
 
 
 def test_wrap_around_overwrites_oldest_episode():

@@ -56,6 +56,8 @@ def test_trailing_mean_averages_each_row_over_its_last_points():
     values = np.array([[0.0, 1.0, 2.0, 3.0, 4.0], [1.0, 1.0, 1.0, 1.0, 1.0]])
     np.testing.assert_allclose(trailing_mean(values, 2), [[0.0, 0.5, 1.5, 2.5, 3.5], [1, 1, 1, 1, 1]])
     np.testing.assert_array_equal(trailing_mean(values, 1), values)
+    gaps = np.array([[np.nan, np.nan, 0.2, 0.4]])  # a run resumed from before the column existed
+    np.testing.assert_allclose(trailing_mean(gaps, 2), [[np.nan, np.nan, 0.2, 0.3]])
 
 
 def test_fetch_explore_draws_how_often_the_block_moved(tmp_path):

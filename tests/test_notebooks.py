@@ -41,7 +41,7 @@ def test_every_notebook_opens_with_the_same_colab_cell():
 
 
 def test_the_colab_extra_pins_what_environment_txt_pins():
-    import tomllib
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
 
     root = Path(__file__).resolve().parents[1]
     extra = tomllib.loads((root / "pyproject.toml").read_text())["project"]["optional-dependencies"]["colab"]

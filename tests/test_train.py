@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import esm_lite.runs as runs_module
+import esm_lite.train as train_module
 from esm_lite.agent import DDPG
 from esm_lite.config import TrainConfig
 from esm_lite.train import COLUMNS, read_progress, train
@@ -133,22 +134,36 @@ def test_push_with_the_relabelling_and_priority_options_resumes_exactly(tmp_path
     assert all(0 <= r["goal_moved"] <= 1 for r in read_progress(full.progress_path))
 
 
-def test_random_steps_act_uniformly_then_the_policy_takes_over(tmp_path, monkeypatch):
-    import esm_lite.train as train_module
+@pytest.mark.parametrize("overlap", [0, 1])
+def test_random_steps_act_uniformly_then_the_policy_takes_over(tmp_path, overlap):
+    import torch
 
-    seen = []
-    real = train_module.rollout_steps
+    # no exploration noise: after the random steps every action is the deterministic policy's
+    config = tiny_config(random_steps=200, steps=600, noise_eps=0.0, random_eps=0.0, num_envs=2, overlap=overlap)
+    run = train(config, tmp_path / "run", progress_bar=False)
+    actions = torch.load(run.checkpoint_path, weights_only=False)["buffer"]["arrays"]["actions"]  # (12, 50, 4)
+    first, later = np.abs(actions[:4]), np.abs(actions[4:])
+    assert abs(first.mean() - 0.5) < 0.05 and (first > 0.9).mean() > 0.05  # uniform on [-1, 1]
+    assert later.std() < first.std() / 2  # a young tanh policy, no noise
 
-    def spy(pool, task, act, *args, **kwargs):
-        seen.append(getattr(act, "__self__", None) is not None)  # True: a bound DDPG.act
-        return real(pool, task, act, *args, **kwargs)
 
-    monkeypatch.setattr(train_module, "rollout_steps", spy)
-    run = train(tiny_config(random_steps=200, steps=400), tmp_path / "run", progress_bar=False)
-    training = seen[0::2]  # each epoch: one training cycle of 2 rollouts side by side, then the evaluation
-    assert training == [False, False, True, True] and all(seen[1::2])  # evaluation always acts with the policy
-    with open(run.rollouts_path) as fh:
-        assert len(list(csv.DictReader(fh))) == 8
+def test_overlap_steps_the_environments_between_updates_across_epochs(tmp_path, monkeypatch):
+    from esm_lite import agent as agent_module
+
+    events = []
+    real_step, real_update = train_module.EnvPool.step_async, agent_module.DDPG.update
+    monkeypatch.setattr(train_module.EnvPool, "step_async", lambda self, *a: (events.append("step"), real_step(self, *a))[1])
+    monkeypatch.setattr(agent_module.DDPG, "update", lambda self, *a: (events.append("update"), real_update(self, *a))[1])
+    one = train(tiny_config(num_envs=2, overlap=1, steps=600), tmp_path / "one", progress_bar=False)  # 1 cycle per epoch
+    pairs = sum(a == "update" and b == "step" for a, b in zip(events, events[1:]))
+    assert pairs >= 5 * 5  # in every cycle but the first, the updates are interleaved with env steps
+    # where evaluations happen does not change training, with --overlap too
+    three = train(tiny_config(num_envs=2, overlap=1, steps=600, cycles_per_epoch=3), tmp_path / "three", progress_bar=False)
+    by_step = {r["env_steps"]: r["updates"] for r in read_progress(one.progress_path)}
+    assert all(by_step[r["env_steps"]] == r["updates"] for r in read_progress(three.progress_path))
+    with open(one.rollouts_path) as fh, open(three.rollouts_path) as gh:
+        drop = lambda rows: [{k: v for k, v in r.items() if k != "epoch"} for r in rows]  # noqa: E731
+        assert drop(csv.DictReader(fh)) == drop(csv.DictReader(gh))
 
 
 def test_a_policy_snapshot_acts_as_the_actor_did_before_the_updates():
