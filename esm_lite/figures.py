@@ -306,9 +306,8 @@ def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
     defaults), from ``data/fig2/TASK/`` (benchmarks/fig2.py run --task fetch-push)."""
     curves = curves_on_step_grid(Path(data) / "fig2" / task, "goal_moved")
     top = max(0.1, 1.15 * max(float(np.nanmax(np.nanpercentile(v, 75, axis=0))) for _, v, _ in curves.values()))
-    return _method_panel(data, task, "goal_moved", "share of training rollouts that moved the block\n"
-                         "(each seed: mean over the last 5,000 env steps)",
-                         f"Exploration on {task}: how often the training rollouts moved the block more than delta_g",
+    return _method_panel(data, task, "goal_moved", "rollouts that moved the block\n(each seed: last 5,000 steps)",
+                         f"Exploration on {task}: the share of training rollouts that moved the block more than δ_g",
                          window_steps=5000, ylim=(-0.005, top))
 
 
