@@ -21,6 +21,8 @@ from .runs import read_progress
 DATA = Path(__file__).resolve().parents[1] / "data"
 VARIANT_LOOKS = (("-.", "s"), ("--", "^"), ((0, (8, 2, 1, 2)), "D"), ("-", "v"), (":", "x"), ((0, (1, 1)), "*"))
 """Line style and marker for several settings of one method in one panel (the method keeps its colour)."""
+EXTRA_LOOKS = tuple((d, mk) for mk in ("o", "P", "h", "+", "1", "p") for d, _ in VARIANT_LOOKS)
+"""Further looks, once VARIANT_LOOKS are taken: every dash again with other markers."""
 
 
 def load_curves(folder: str | Path, column: str = "test_success") -> dict:
@@ -64,9 +66,10 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
         lo, hi = np.percentile(values, [25, 75], axis=0)
         look = style(name, i)
         marker = None
-        if (look["color"], look["linestyle"]) in used:  # settings of one method: same colour, another dash and marker
-            look["linestyle"], marker = next((d, mk) for d, mk in VARIANT_LOOKS if (look["color"], d) not in used)
-        used.add((look["color"], look["linestyle"]))
+        if (look["color"], look["linestyle"], None) in used:  # settings of one method: same colour, another look
+            look["linestyle"], marker = next((d, mk) for d, mk in VARIANT_LOOKS + EXTRA_LOOKS
+                                             if (look["color"], d, mk) not in used and (look["color"], d, None) not in used)
+        used.add((look["color"], look["linestyle"], marker))
         label = f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seeds)"
         ax.plot(steps, median, linestyle=look["linestyle"], color=look["color"], lw=2, label=label,
                 marker=marker, markevery=max(1, len(steps) // 8), markersize=5)

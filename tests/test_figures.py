@@ -202,3 +202,16 @@ def test_raw_heads_and_critics_figures_are_drawn_from_data(tmp_path):
     assert critics(data=tmp_path, tasks=("fetch-reach",)).axes
     with pytest.raises(FileNotFoundError, match="unit_features"):
         raw_heads(data=tmp_path / "nothing")
+
+
+def test_many_settings_of_one_method_each_get_their_own_look():
+    import matplotlib.pyplot as plt
+
+    from esm_lite.figures import plot_median_band
+    curves = {f"successor-her_k={i}": (np.arange(3), np.full((2, 3), 0.5), 2) for i in range(12)}
+    fig, ax = plt.subplots()
+    plot_median_band(ax, curves, "test success")
+    looks = {(line._unscaled_dash_pattern, line.get_marker()) for line in ax.get_lines()}
+    assert len(ax.get_lines()) == 12 and len(looks) == 12
+    assert len({line.get_color() for line in ax.get_lines()}) == 1  # one method, one colour
+    plt.close(fig)
