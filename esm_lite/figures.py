@@ -78,6 +78,11 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
     ax.set_ylabel(ylabel)
     ax.set_xlim(left=0)
     ax.set_ylim(*ylim)
+    same = coinciding_medians(curves)
+    if same:
+        ax.text(0.01, 0.98, "; ".join(" = ".join(style(m)["label"] for m in group) for group in same)
+                + ": the same median at every evaluation (drawn over each other)",
+                transform=ax.transAxes, ha="left", va="top", fontsize=7, color="0.25")
     if curves and all(not np.percentile(v, 75, axis=0).any() for _, v, _ in curves.values()):
         ax.text(0.5, 0.5, "every median and 25th-75th percentile is 0 at every evaluation",
                 transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.3")
@@ -85,6 +90,16 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
     longest = max((len(t) for t in ax.get_legend_handles_labels()[1]), default=0)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1 if longest > 34 else 2,
               fontsize=8)  # below the axis label: covers no curve
+
+
+def coinciding_medians(curves: dict) -> list[list[str]]:
+    """Groups of two or more curves whose medians are equal at every point of the same steps
+    (on a figure they lie on top of each other)."""
+    groups: dict = {}
+    for name, (steps, values, _) in curves.items():
+        key = (np.asarray(steps).tobytes(), np.median(values, axis=0).tobytes())
+        groups.setdefault(key, []).append(name)
+    return [names for names in groups.values() if len(names) > 1]
 
 
 def seeds_text(curves: dict) -> str:

@@ -215,3 +215,16 @@ def test_many_settings_of_one_method_each_get_their_own_look():
     assert len(ax.get_lines()) == 12 and len(looks) == 12
     assert len({line.get_color() for line in ax.get_lines()}) == 1  # one method, one colour
     plt.close(fig)
+
+
+def test_coinciding_medians_are_said_on_the_panel():
+    import matplotlib.pyplot as plt
+    from esm_lite.figures import coinciding_medians, plot_median_band
+    flat = np.full((3, 4), 0.1)
+    curves = {"uvfa-her": (np.arange(4), flat, 3), "uvfa-omega": (np.arange(4), flat.copy(), 3),
+              "successor-esm": (np.arange(4), flat + np.array([0, 0, 0.1, 0]), 3)}
+    assert coinciding_medians(curves) == [["uvfa-her", "uvfa-omega"]]
+    fig, ax = plt.subplots()
+    plot_median_band(ax, curves, "test success")
+    assert any("HER (UVFA) = OMEGA (UVFA)" in t.get_text() for t in ax.texts)
+    plt.close(fig)
