@@ -30,16 +30,17 @@ def _renderer(model, width: int, height: int):
     return mujoco.Renderer(model, height, width)
 
 
-def frame(env, task: str, width: int = 320, height: int = 240, renderer=None) -> np.ndarray:
+def frame(env, task: str, width: int = 320, height: int = 240, renderer=None, distance: float = 1.4) -> np.ndarray:
     """(height, width, 3) uint8 image of ``env`` (a task's environment) as it is now: mazes
-    straight from above over the whole map, the Fetch tasks from the environment's camera."""
+    straight from above over the whole map, the Fetch tasks from the front and above, from
+    ``distance`` metres (1.4: the whole table; 0.8: close on the block)."""
     import mujoco
 
     t, inner = get_task(task), env.unwrapped
     model, data = inner.model, inner.data
     if renderer is None:  # a renderer of its own, closed again (its GL context freed)
         with _renderer(model, width, height) as own:
-            return frame(env, task, width, height, own)
+            return frame(env, task, width, height, own, distance)
     camera = mujoco.MjvCamera()
     maze_map = t.env_kwargs.get("maze_map")
     if maze_map is not None:  # the whole maze from above
@@ -48,27 +49,29 @@ def frame(env, task: str, width: int = 320, height: int = 240, renderer=None) ->
         camera.distance, camera.elevation, camera.azimuth = 1.25 * extent, -90.0, 90.0
     else:  # the Fetch table, from the front and above
         camera.lookat[:] = (1.3, 0.75, 0.45)
-        camera.distance, camera.elevation, camera.azimuth = 1.4, -45.0, 135.0
+        camera.distance, camera.elevation, camera.azimuth = distance, -45.0, 135.0
         if hasattr(inner, "_render_callback"):
             inner._render_callback()  # moves the red target site to the desired goal, as env.render() does
     renderer.update_scene(data, camera=camera)
     return renderer.render().copy()
 
 
-def episode(task: str, policy, seed: int = 0, every: int = 10, width: int = 320, height: int = 240) -> list:
+def episode(task: str, policy, seed: int = 0, every: int = 10, width: int = 320, height: int = 240,
+            distance: float = 1.4) -> list:
     """Frames of one episode of ``task`` from reset ``seed``, every ``every`` steps and the last;
-    ``policy(obs_dict) -> action``. Returns [(step, image, whether the goal is reached at that step)]."""
+    ``policy(obs_dict) -> action``; ``distance``: as in ``frame``. Returns [(step, image, whether
+    the goal is reached at that step)]."""
     t = get_task(task)
     env = t.make_env()
     obs, _ = env.reset(seed=seed)
     with _renderer(env.unwrapped.model, width, height) as renderer:
-        frames = [(0, frame(env, task, width, height, renderer), False)]
+        frames = [(0, frame(env, task, width, height, renderer, distance), False)]
         T = env.spec.max_episode_steps
         for step in range(1, T + 1):
             obs, *_ = env.step(policy(obs))
             done = bool(t.success(obs["achieved_goal"], obs["desired_goal"]))
             if step % every == 0 or step == T or (done and t.end_on_success):
-                frames.append((step, frame(env, task, width, height, renderer), done))
+                frames.append((step, frame(env, task, width, height, renderer, distance), done))
             if done and t.end_on_success:
                 break
     env.close()
