@@ -1,4 +1,4 @@
-"""Command line: ``python -m esm_lite train | sweep | report | figure | notebooks``."""
+"""Command line: ``python -m esm_lite train | sweep | report | evaluate | figure | notebooks``."""
 from __future__ import annotations
 
 import argparse
@@ -55,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("folder", help="the --out folder of a sweep (or any folder of run folders)")
     rep.add_argument("--until", type=int, default=None,
                      help="read every run only up to this many env steps (compare different budgets at one)")
+    ev = sub.add_parser("evaluate", help="test the last checkpoint of runs on fresh desired goals (more, and never "
+                        "seen in training or its evaluations); writes RUN/final_test.json, which report reads")
+    ev.add_argument("folders", nargs="+", help="run folders, or sweep folders (every run under them)")
+    ev.add_argument("--episodes", type=int, default=100, help="test episodes per run (default: 100)")
     fig = sub.add_parser("figure", help="draw a figure of the paper from the runs stored in data/")
     fig.add_argument("name", help="which figure: " + ", ".join(FIGURES))
     fig.add_argument("--task", default=None, help="the task, for figures drawn per task")
@@ -141,8 +145,48 @@ def report_command(args) -> int:
     return 0
 
 
+def evaluate_command(args) -> int:
+    import time
+    from pathlib import Path
+
+    from .runs import Run, git_commit, invocation, machine_info
+    from .successor import load_run
+    from .sweep import find_runs
+    from .tasks import get_task
+    from .train import FINAL_STREAM, final_test
+
+    try:
+        runs = [r for f in args.folders for r in ([Path(f)] if (Path(f) / "config.json").exists() else find_runs(f))]
+        if args.episodes < 1:
+            raise ValueError(f"--episodes {args.episodes}: give at least 1")
+    except (FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    failed = 0
+    for run_dir in runs:
+        start = time.perf_counter()
+        try:
+            config, agent, _ = load_run(run_dir)
+        except ValueError as err:  # no checkpoint: checkpoints are not committed
+            print(f"error: {err}", file=sys.stderr)
+            failed += 1
+            continue
+        success = final_test(get_task(config.task), agent, config.seed, args.episodes)
+        run = Run(run_dir)
+        record = {"env_steps": run.steps_done(), "episodes": len(success), "success": float(success.mean()),
+                  "per_episode": success.astype(int).tolist(), "reset_stream": FINAL_STREAM,
+                  "command": invocation(), "commit": git_commit(), "machine": machine_info(),
+                  "wall_s": round(time.perf_counter() - start, 1)}
+        run.write_final_test(record)
+        print(f"{run_dir}: test success {record['success']:.2f} on {len(success)} fresh desired goals at "
+              f"{record['env_steps']:,} env steps ({record['wall_s']} s) -> {run.final_test_path}")
+    return 1 if failed else 0
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "evaluate":
+        return evaluate_command(args)
     if args.command == "figure":
         return draw_figure(args)
     if args.command == "sweep":

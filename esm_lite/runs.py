@@ -70,7 +70,8 @@ def git_commit() -> str:
 
 
 class Run:
-    """One run folder: config.json, progress.csv and checkpoint.pt."""
+    """One run folder: config.json, progress.csv, rollouts.csv, checkpoint.pt, and after
+    ``python -m esm_lite evaluate`` final_test.json."""
 
     def __init__(self, out: str | os.PathLike):
         self.dir = Path(out)
@@ -78,6 +79,7 @@ class Run:
         self.progress_path = self.dir / "progress.csv"
         self.checkpoint_path = self.dir / "checkpoint.pt"
         self.rollouts_path = self.dir / "rollouts.csv"
+        self.final_test_path = self.dir / "final_test.json"
 
     def exists(self) -> bool:
         return self.config_path.exists()
@@ -127,6 +129,17 @@ class Run:
         record.update(settings=config.to_dict(), seed=config.seed, status=status, wall_s=round(wall_s, 2))
         self.dir.mkdir(parents=True, exist_ok=True)
         _atomic_write_text(self.config_path, json.dumps(record, indent=2))
+
+    def final_test(self) -> dict | None:
+        """final_test.json if it tests the run as it is now (the same env steps), else None:
+        a run continued after its final test needs testing again."""
+        if not self.final_test_path.exists():
+            return None
+        record = json.loads(self.final_test_path.read_text())
+        return record if record.get("env_steps") == self.steps_done() else None
+
+    def write_final_test(self, record: dict) -> None:
+        _atomic_write_text(self.final_test_path, json.dumps(record, indent=2))
 
     def write_progress(self, rows: list[dict]) -> None:
         tmp = self.progress_path.with_suffix(".csv.tmp")

@@ -287,6 +287,9 @@ def summarize_run(run_dir: str | os.PathLike, until: int | None = None) -> dict:
     summary["held_0.9"] = held_share(rows, 0.9)
     summary["final_test"] = last.get("test_success")
     summary["final_behavior"] = last.get("behavior_success")
+    fresh = run.final_test() if until is None else None  # python -m esm_lite evaluate, at the run's last epoch
+    summary["final_fresh"] = fresh["success"] if fresh else None
+    summary["final_fresh_episodes"] = fresh["episodes"] if fresh else None
     summary["evaluations"] = len(rows)
     summary["wall_s"] = last.get("wall_s")
     summary.update({f"setting.{k}": v for k, v in settings.items()})
@@ -317,7 +320,8 @@ def _fmt(x, pattern="{:.2f}"):
 
 def report(folder: str | os.PathLike, write_csv: bool = True, until: int | None = None) -> str:
     """A Markdown table per setting (median over its seeds) of the runs under ``folder``;
-    writes ``folder/summary.csv`` with one row per run. ``until``: read every run only up to
+    writes ``folder/summary.csv`` with one row per run. "final, fresh goals": the test success
+    of ``python -m esm_lite evaluate`` (final_test.json) where a run has one for its last epoch. ``until``: read every run only up to
     that many env steps (to compare runs of different budgets at the same one)."""
     import csv
 
@@ -335,13 +339,16 @@ def report(folder: str | os.PathLike, write_csv: bool = True, until: int | None 
             writer.writeheader()
             writer.writerows(summaries)
     lines = ["| setting | seeds | env steps | steps to 0.5 | steps to 0.9 (reached) | held >= 0.9 after first (min) "
-             "| final test (min) | final behaviour | wall-clock s |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| final test (min) | final, fresh goals (min) | final behaviour | wall-clock s |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for setting, runs in sorted(groups.items()):
         budget = statistics.median(r["env_steps"] for r in runs)
         held = [r["held_0.9"] for r in runs if r["held_0.9"] is not None]
         finals = [r["final_test"] for r in runs if r["final_test"] is not None]
         behav = [r["final_behavior"] for r in runs if r["final_behavior"] is not None]
+        fresh = [r["final_fresh"] for r in runs if r["final_fresh"] is not None]
+        fresh_cell = (f"{statistics.median(fresh):.2f} ({min(fresh):.2f}), {len(fresh)} of {len(runs)} runs"
+                      if fresh else "-")
         walls = [r["wall_s"] for r in runs if r["wall_s"] is not None]
         reached = sum(r["steps_to_0.9"] is not None for r in runs)
         seeds = ",".join(str(r["seed"]) for r in sorted(runs, key=lambda r: r["seed"] or 0))
@@ -352,6 +359,7 @@ def report(folder: str | os.PathLike, write_csv: bool = True, until: int | None 
             f"| {_median([r['steps_to_0.9'] for r in runs], budget)} ({reached}/{len(runs)}) "
             f"| {_fmt(statistics.median(held) if held else None, '{:.0%}')} ({_fmt(min(held) if held else None, '{:.0%}')}) "
             f"| {_fmt(statistics.median(finals) if finals else None)} ({_fmt(min(finals) if finals else None)}) "
+            f"| {fresh_cell} "
             f"| {_fmt(statistics.median(behav) if behav else None)} "
             f"| {_fmt(statistics.median(walls) if walls else None, '{:,.0f}')} |")
     return "\n".join(lines)

@@ -33,7 +33,7 @@ from .runs import COLUMNS, Run, git_commit, invocation, machine_info, read_progr
 from .tasks import MazeCoverage, Task, get_task, make_task_env
 from .utils import set_seed
 
-TRAIN_STREAM, TEST_STREAM = 0, 1  # seed streams of environment resets
+TRAIN_STREAM, TEST_STREAM, FINAL_STREAM = 0, 1, 2  # seed streams of environment resets (FINAL: final_test)
 
 
 def reset_seed(seed: int, stream: int, index: int) -> int:
@@ -228,6 +228,25 @@ def evaluate(test_pool: EnvPool, task: Task, agent: DDPG, seed: int) -> float:
     """Test success: deterministic rollouts on desired goals, the same goals every epoch."""
     seeds = [reset_seed(seed, TEST_STREAM, i) for i in range(test_pool.size)]
     return float(rollout(test_pool, task, agent, seeds, lambda desired, first_obs: desired)["success"].mean())
+
+
+def final_test(task: Task, agent: DDPG, seed: int, episodes: int = 100, pool_size: int = 10) -> np.ndarray:
+    """(episodes,) bool: success of the deterministic policy on ``episodes`` desired goals from
+    reset stream FINAL_STREAM, which neither training nor its evaluations use. progress.csv's test
+    success is measured on the same ``n_test_episodes`` goals every epoch (a 0.1-coarse measure on
+    10 fixed goals); this is the finer, held-out measure of where a run ended
+    (``python -m esm_lite evaluate``)."""
+    if episodes < 1 or pool_size < 1:
+        raise ValueError(f"final test: episodes ({episodes}) and pool size ({pool_size}) must be positive")
+    pool = EnvPool(task, min(pool_size, episodes))
+    try:
+        success = []
+        for start in range(0, episodes, pool.size):
+            seeds = [reset_seed(seed, FINAL_STREAM, i) for i in range(start, start + pool.size)]
+            success.append(rollout(pool, task, agent, seeds, lambda desired, first_obs: desired)["success"])
+        return np.concatenate(success)[:episodes].astype(bool)
+    finally:
+        pool.close()
 
 
 def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,

@@ -128,3 +128,33 @@ def test_report_table_and_summary_csv(tmp_path, capsys):
     full, cut = summarize_run(first), summarize_run(first, until=int(read_progress(first / "progress.csv")[-1]["env_steps"]) - 1)
     assert cut["evaluations"] == full["evaluations"] - 1 and cut["env_steps"] < full["env_steps"]
     assert main(["report", str(tmp_path / "nothing")]) == 2
+
+
+def test_evaluate_writes_a_final_test_that_report_reads_and_that_goes_stale(tmp_path, capsys):
+    from esm_lite.runs import Run
+    from esm_lite.successor import load_run
+    from esm_lite.tasks import get_task
+    from esm_lite.train import final_test
+
+    out = tmp_path / "sweep"
+    (job,) = plan(dict(TINY), {}, [0], out)
+    train(job.config, job.out, progress_bar=False)
+    assert main(["evaluate", str(out), "--episodes", "3"]) == 0
+    record = json.loads((job.out / "final_test.json").read_text())
+    assert record["episodes"] == 3 and len(record["per_episode"]) == 3 and record["env_steps"] == Run(job.out).steps_done()
+    assert record["success"] == pytest.approx(sum(record["per_episode"]) / 3)
+    # the same goals and policy: the same outcome; 3 episodes are the first 3 of a longer test
+    config, agent, _ = load_run(job.out)
+    longer = final_test(get_task(config.task), agent, config.seed, episodes=5, pool_size=2)
+    assert longer[:3].astype(int).tolist() == record["per_episode"] and len(longer) == 5
+    summary = summarize_run(job.out)
+    assert summary["final_fresh"] == record["success"] and summary["final_fresh_episodes"] == 3
+    assert "1 of 1 runs" in report(out)
+    # continued past its final test, the run's final_test.json no longer counts
+    train(TrainConfig.for_task(**{**job.config.to_dict(), "steps": 800}), job.out, resume=True, progress_bar=False)
+    assert Run(job.out).final_test() is None and summarize_run(job.out)["final_fresh"] is None
+    (job.out / "checkpoint.pt").unlink()
+    assert main(["evaluate", str(job.out)]) == 1 and "no checkpoint.pt" in capsys.readouterr().err
+    assert main(["evaluate", str(job.out), "--episodes", "0"]) == 2
+    with pytest.raises(ValueError, match="must be positive"):
+        final_test(get_task(config.task), agent, config.seed, episodes=0)
