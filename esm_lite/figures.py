@@ -70,7 +70,7 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
             look["linestyle"], marker = next((d, mk) for d, mk in VARIANT_LOOKS + EXTRA_LOOKS
                                              if (look["color"], d, mk) not in used and (look["color"], d, None) not in used)
         used.add((look["color"], look["linestyle"], marker))
-        label = f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seeds)"
+        label = f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seed{'s' if n_seeds != 1 else ''})"
         ax.plot(steps, median, linestyle=look["linestyle"], color=look["color"], lw=2, label=label,
                 marker=marker, markevery=max(1, len(steps) // 8), markersize=5)
         ax.fill_between(steps, lo, hi, color=look["color"], alpha=0.2)
@@ -374,6 +374,47 @@ def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: in
     return fig
 
 
+PUSH_SCREENS = (  # (label, run folder under data/): the fetch-push levers on tuning seed 100, 300,000 steps each
+    ("random steps 10k + moved x10", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=10000"),
+    ("moved x10 alone", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=0"),
+    ("random steps 10k alone", "sweeps/fetch-push-screens/round3/uvfa-her_random_steps=10000"),
+    ("both + non-terminal TD", "sweeps/fetch-push-screens/round3/"
+     "uvfa-her_action_l2=1.0_moved_weight=10.0_random_steps=10000_terminal_on_success=0"),
+)
+PUSH_DEFAULTS = (  # (label, folder of seed*/ runs under data/): the push defaults on untuned seeds
+    ("the push defaults (random steps 10k + moved x10)", "benchmarks/fetch-push/default/uvfa-her"),
+    ("the earlier defaults", "benchmarks/fetch-push/before-push-defaults/uvfa-her"),
+)
+
+
+def push_levers(data: str | Path = DATA, window: int = 10):
+    """fetch-push, HER on the UVFA critic: the screens for a default that learns on tuning seed
+    100, each lever alone and together (left; ``PUSH_SCREENS``), and the chosen setting on the
+    untuned seeds against the earlier defaults (right; ``PUSH_DEFAULTS``). Test success, each
+    seed's mean over its last ``window`` evaluations (one per 1,000 env steps): a single
+    evaluation is 10 test goals, too coarse to read one seed by."""
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.4), sharey=True)
+    for ax, (title, runs) in zip(axes, (("the levers on tuning seed 100", PUSH_SCREENS),
+                                        ("the chosen setting on seeds never tuned on", PUSH_DEFAULTS))):
+        curves = {}
+        for label, sub in runs:
+            folder = Path(data) / sub
+            if not list(folder.glob("seed*/progress.csv")):
+                continue
+            steps, values, n = load_curves(folder.parent)[folder.name]
+            curves[f"uvfa-her_{label}"] = (steps, trailing_mean(values, window), n)
+        if not curves:
+            raise FileNotFoundError(f"no runs under {Path(data)}/{runs[0][1]} or the other folders of "
+                                    "esm_lite.figures.PUSH_SCREENS / PUSH_DEFAULTS (data/RESULTS.md has the commands)")
+        plot_median_band(ax, curves, f"test success\n(each seed: mean of its last {window} evaluations)")
+        ax.set_title(f"{title}\nmedian, 25-75th pct; to {budget(curves):,} env steps", fontsize=9)
+    axes[1].set_ylabel("")
+    fig.suptitle("fetch-push, HER on the UVFA critic, one worker (2 rollouts and 40 updates of batch 256 per cycle, "
+                 "3x256 networks): which levers let it learn to push", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict | None:
     """Where a run's behaviour goals lay, per part of its training rollouts after the warm-up
     (thirds by default), from its rollouts.csv: ``distance`` (mean distance of the goals from
@@ -397,7 +438,8 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 
 FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
-           "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads}
+           "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
+           "push-levers": push_levers}
 
 
 def save(fig, path: str | Path) -> Path:

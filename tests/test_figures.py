@@ -228,3 +228,25 @@ def test_coinciding_medians_are_said_on_the_panel():
     plot_median_band(ax, curves, "test success")
     assert any("HER (UVFA) = OMEGA (UVFA)" in t.get_text() for t in ax.texts)
     plt.close(fig)
+
+
+def test_push_levers_reads_the_screens_and_the_defaults_it_names(tmp_path):
+    from esm_lite.figures import PUSH_DEFAULTS, PUSH_SCREENS, push_levers
+    for sub, seeds in ((PUSH_SCREENS[0][1], 1), (PUSH_DEFAULTS[0][1], 3)):
+        for seed in range(seeds):
+            folder = tmp_path / sub / f"seed{seed}"
+            folder.mkdir(parents=True)
+            with open(folder / "progress.csv", "w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+                writer.writeheader()
+                for i in range(1, 31):
+                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i, "env_steps": 1000 * i,
+                                     "test_success": float(i % 2)})  # 0, 1, 0, 1, ...: 0.5 as a 10-point mean
+    fig = push_levers(data=tmp_path)
+    left, right = fig.axes[:2]
+    labels = [t.get_text() for t in left.get_legend().get_texts()]
+    assert labels == [f"HER (UVFA) [{PUSH_SCREENS[0][0]}] (1 seed)"]
+    assert [t.get_text() for t in right.get_legend().get_texts()] == [f"HER (UVFA) [{PUSH_DEFAULTS[0][0]}] (3 seeds)"]
+    assert abs(left.get_lines()[0].get_ydata()[-1] - 0.5) < 1e-9 and "30,000" in left.get_title()
+    with pytest.raises(FileNotFoundError, match="PUSH_SCREENS"):
+        push_levers(data=tmp_path / "none")
