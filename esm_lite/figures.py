@@ -374,43 +374,43 @@ def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: in
     return fig
 
 
-PUSH_SCREENS = (  # (label, run folder under data/): the fetch-push levers on tuning seed 100, 300,000 steps each
-    ("random steps 10k + moved x10", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=10000"),
-    ("moved x10 alone", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=0"),
-    ("random steps 10k alone", "sweeps/fetch-push-screens/round3/uvfa-her_random_steps=10000"),
-    ("both + non-terminal TD", "sweeps/fetch-push-screens/round3/"
-     "uvfa-her_action_l2=1.0_moved_weight=10.0_random_steps=10000_terminal_on_success=0"),
+PUSH_SCREENS = (  # (method, label, run folder under data/): the fetch-push screens on tuning seeds
+    ("uvfa-her", "random steps 10k + moved x10", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=10000"),
+    ("uvfa-her", "moved x10 alone", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=0"),
+    ("uvfa-omega", "random steps 10k + moved x10",
+     "sweeps/fetch-push-screens/round3/uvfa-omega_moved_weight=10.0_random_steps=10000"),
 )
-PUSH_DEFAULTS = (  # (label, folder of seed*/ runs under data/): the push defaults on untuned seeds
-    ("the push defaults (random steps 10k + moved x10)", "benchmarks/fetch-push/default/uvfa-her"),
-    ("the earlier defaults", "benchmarks/fetch-push/before-push-defaults/uvfa-her"),
+PUSH_DEFAULTS = (  # (method, label, folder of seed*/ runs under data/): on seeds never tuned on
+    ("uvfa-her", "random steps 10k + moved x10", "sweeps/fetch-push-candidate/uvfa-her_moved_weight=10.0_random_steps=10000"),
+    ("uvfa-her", "the defaults", "benchmarks/fetch-push/uvfa-her"),
 )
 
 
 def push_levers(data: str | Path = DATA, window: int = 10):
-    """fetch-push, HER on the UVFA critic: the screens for a default that learns on tuning seed
-    100, each lever alone and together (left; ``PUSH_SCREENS``), and the chosen setting on the
-    untuned seeds against the earlier defaults (right; ``PUSH_DEFAULTS``). Test success, each
+    """fetch-push on the UVFA critic: the screens for a default that learns on tuning seeds (left;
+    ``PUSH_SCREENS``: HER with the levers together and apart on seed 100, OMEGA's behaviour goals
+    with them on seeds 101-102), and the candidate on seeds never tuned on against the defaults
+    (right; ``PUSH_DEFAULTS``). Test success, each
     seed's mean over its last ``window`` evaluations (one per 1,000 env steps): a single
     evaluation is 10 test goals, too coarse to read one seed by."""
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.4), sharey=True)
-    for ax, (title, runs) in zip(axes, (("the levers on tuning seed 100", PUSH_SCREENS),
-                                        ("the chosen setting on seeds never tuned on", PUSH_DEFAULTS))):
+    for ax, (title, runs) in zip(axes, (("screens on tuning seeds (HER: 100; OMEGA: 101, 102)", PUSH_SCREENS),
+                                        ("the candidate on seeds never tuned on (0-2)", PUSH_DEFAULTS))):
         curves = {}
-        for label, sub in runs:
+        for name, label, sub in runs:
             folder = Path(data) / sub
             if not list(folder.glob("seed*/progress.csv")):
                 continue
             steps, values, n = load_curves(folder.parent)[folder.name]
-            curves[f"uvfa-her_{label}"] = (steps, trailing_mean(values, window), n)
+            curves[f"{name}_{label}"] = (steps, trailing_mean(values, window), n)
         if not curves:
-            raise FileNotFoundError(f"no runs under {Path(data)}/{runs[0][1]} or the other folders of "
+            raise FileNotFoundError(f"no runs under {Path(data)}/{runs[0][2]} or the other folders of "
                                     "esm_lite.figures.PUSH_SCREENS / PUSH_DEFAULTS (data/RESULTS.md has the commands)")
         plot_median_band(ax, curves, f"test success\n(each seed: mean of its last {window} evaluations)")
         ax.set_title(f"{title}\nmedian, 25-75th pct; to {budget(curves):,} env steps", fontsize=9)
     axes[1].set_ylabel("")
-    fig.suptitle("fetch-push, HER on the UVFA critic, one worker (2 rollouts and 40 updates of batch 256 per cycle, "
-                 "3x256 networks): which levers let it learn to push", fontsize=10)
+    fig.suptitle("fetch-push on the UVFA critic, one worker (2 rollouts and 40 updates of batch 256 per cycle, "
+                 "3x256 networks): which levers let DDPG+HER learn to push", fontsize=10)
     fig.tight_layout()
     return fig
 

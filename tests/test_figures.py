@@ -232,7 +232,7 @@ def test_coinciding_medians_are_said_on_the_panel():
 
 def test_push_levers_reads_the_screens_and_the_defaults_it_names(tmp_path):
     from esm_lite.figures import PUSH_DEFAULTS, PUSH_SCREENS, push_levers
-    for sub, seeds in ((PUSH_SCREENS[0][1], 1), (PUSH_DEFAULTS[0][1], 3)):
+    for sub, seeds in ((PUSH_SCREENS[0][2], 1), (PUSH_DEFAULTS[0][2], 3)):
         for seed in range(seeds):
             folder = tmp_path / sub / f"seed{seed}"
             folder.mkdir(parents=True)
@@ -245,8 +245,8 @@ def test_push_levers_reads_the_screens_and_the_defaults_it_names(tmp_path):
     fig = push_levers(data=tmp_path)
     left, right = fig.axes[:2]
     labels = [t.get_text() for t in left.get_legend().get_texts()]
-    assert labels == [f"HER (UVFA) [{PUSH_SCREENS[0][0]}] (1 seed)"]
-    assert [t.get_text() for t in right.get_legend().get_texts()] == [f"HER (UVFA) [{PUSH_DEFAULTS[0][0]}] (3 seeds)"]
+    assert labels == [f"HER (UVFA) [{PUSH_SCREENS[0][1]}] (1 seed)"]
+    assert [t.get_text() for t in right.get_legend().get_texts()] == [f"HER (UVFA) [{PUSH_DEFAULTS[0][1]}] (3 seeds)"]
     assert abs(left.get_lines()[0].get_ydata()[-1] - 0.5) < 1e-9 and "30,000" in left.get_title()
     with pytest.raises(FileNotFoundError, match="PUSH_SCREENS"):
         push_levers(data=tmp_path / "none")
