@@ -11,7 +11,8 @@ data/renders/provenance.json (command, commit, machine, backend, wall-clock, per
 ``--push RUN_DIR`` instead writes data/renders/fetch-push-trained.png from a fetch-push run's
 checkpoint (checkpoints are not committed: the run must have been trained on this machine):
 the deterministic policy is first tested from 20 reset seeds (10,000-10,019), and the strip
-shows the first of them in which it succeeds, with the count on the figure.
+shows the success whose block started farthest from its goal (the longest push), with the
+count on the figure.
 """
 from __future__ import annotations
 
@@ -93,7 +94,7 @@ def main() -> int:
         records["fetch-push-trained.png"] = {**base, **record, "wall_s": round(time.perf_counter() - start, 1)}
         provenance.write_text(json.dumps(records, indent=2))
         print(f"wrote {OUT}/fetch-push-trained.png in {records['fetch-push-trained.png']['wall_s']} s: "
-              f"{record['succeeded']} of 20 test resets succeed")
+              f"{record['succeeded']} of {record['test_resets'][1] - record['test_resets'][0] + 1} test resets succeed")
         return 0
     fig, axes = plt.subplots(1, len(TASKS), figsize=(3.2 * len(TASKS), 2.8))
     for ax, name in zip(axes, TASKS):

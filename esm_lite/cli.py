@@ -55,8 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("folder", help="the --out folder of a sweep (or any folder of run folders)")
     rep.add_argument("--until", type=int, default=None,
                      help="read every run only up to this many env steps (compare different budgets at one)")
-    ev = sub.add_parser("evaluate", help="test the last checkpoint of runs on fresh desired goals (more, and never "
-                        "seen in training or its evaluations); writes RUN/final_test.json, which report reads")
+    ev = sub.add_parser("evaluate", help="test the last checkpoint of runs from fresh resets (more of them, and "
+                        "never used in training or its evaluations); writes RUN/final_test.json, which report reads")
     ev.add_argument("folders", nargs="+", help="run folders, or sweep folders (every run under them)")
     ev.add_argument("--episodes", type=int, default=100, help="test episodes per run (default: 100)")
     fig = sub.add_parser("figure", help="draw a figure of the paper from the runs stored in data/")
@@ -146,17 +146,19 @@ def report_command(args) -> int:
 
 
 def evaluate_command(args) -> int:
+    import os
     import time
     from pathlib import Path
 
     from .runs import Run, git_commit, invocation, machine_info
-    from .successor import load_run
+    from .successor import load_run_counters
     from .sweep import find_runs
     from .tasks import get_task
     from .train import FINAL_STREAM, final_test
 
     try:
-        runs = [r for f in args.folders for r in ([Path(f)] if (Path(f) / "config.json").exists() else find_runs(f))]
+        found = [r for f in args.folders for r in ([Path(f)] if (Path(f) / "config.json").exists() else find_runs(f))]
+        runs = list(dict.fromkeys(p.resolve() for p in found))  # each run once
         if args.episodes < 1:
             raise ValueError(f"--episodes {args.episodes}: give at least 1")
     except (FileNotFoundError, ValueError) as err:
@@ -165,20 +167,21 @@ def evaluate_command(args) -> int:
     failed = 0
     for run_dir in runs:
         start = time.perf_counter()
-        try:
-            config, agent, _ = load_run(run_dir)
-        except ValueError as err:  # no checkpoint: checkpoints are not committed
-            print(f"error: {err}", file=sys.stderr)
+        try:  # one run that cannot be tested (no checkpoint: they are not committed) leaves the others to test
+            config, agent, _, counters = load_run_counters(run_dir)
+            success = final_test(get_task(config.task), agent, config.seed, args.episodes)
+        except Exception as err:  # noqa: BLE001 (reported, counted, and the next run tested)
+            print(f"error: {run_dir}: {err}", file=sys.stderr)
             failed += 1
             continue
-        success = final_test(get_task(config.task), agent, config.seed, args.episodes)
         run = Run(run_dir)
-        record = {"env_steps": run.steps_done(), "episodes": len(success), "success": float(success.mean()),
+        # the checkpoint's env steps: a run still training may have written a later epoch meanwhile
+        record = {"env_steps": int(counters["env_steps"]), "episodes": len(success), "success": float(success.mean()),
                   "per_episode": success.astype(int).tolist(), "reset_stream": FINAL_STREAM,
                   "command": invocation(), "commit": git_commit(), "machine": machine_info(),
                   "wall_s": round(time.perf_counter() - start, 1)}
         run.write_final_test(record)
-        print(f"{run_dir}: test success {record['success']:.2f} on {len(success)} fresh desired goals at "
+        print(f"{os.path.relpath(run_dir)}: test success {record['success']:.2f} from {len(success)} fresh resets at "
               f"{record['env_steps']:,} env steps ({record['wall_s']} s) -> {run.final_test_path}")
     return 1 if failed else 0
 

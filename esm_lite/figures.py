@@ -375,14 +375,16 @@ def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: in
 
 
 PUSH_SCREENS = (  # (method, label, run folder under data/): the fetch-push screens on tuning seeds
-    ("uvfa-her", "random steps 10k + moved x10", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=10000"),
-    ("uvfa-her", "moved x10 alone", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=0"),
-    ("uvfa-omega", "random steps 10k + moved x10",
+    ("uvfa-her", "random steps 10k + moved x10; seed 100",
+     "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=10000"),
+    ("uvfa-her", "moved x10 alone; seed 100", "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=0"),
+    ("uvfa-omega", "random steps 10k + moved x10; seeds 101, 102",
      "sweeps/fetch-push-screens/round3/uvfa-omega_moved_weight=10.0_random_steps=10000"),
 )
 PUSH_DEFAULTS = (  # (method, label, folder of seed*/ runs under data/): on seeds never tuned on
-    ("uvfa-her", "random steps 10k + moved x10", "sweeps/fetch-push-candidate/uvfa-her_moved_weight=10.0_random_steps=10000"),
-    ("uvfa-her", "the defaults", "benchmarks/fetch-push/uvfa-her"),
+    ("uvfa-her", "random steps 10k + moved x10; seeds 0-2",
+     "sweeps/fetch-push-candidate/uvfa-her_moved_weight=10.0_random_steps=10000"),
+    ("uvfa-her", "the defaults; seed 0", "benchmarks/fetch-push/uvfa-her"),
 )
 
 
@@ -394,15 +396,15 @@ def push_levers(data: str | Path = DATA, window: int = 10):
     seed's mean over its last ``window`` evaluations (one per 1,000 env steps): a single
     evaluation is 10 test goals, too coarse to read one seed by."""
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.4), sharey=True)
-    for ax, (title, runs) in zip(axes, (("screens on tuning seeds (HER: 100; OMEGA: 101, 102)", PUSH_SCREENS),
-                                        ("the candidate on seeds never tuned on (0-2)", PUSH_DEFAULTS))):
+    for ax, (title, runs) in zip(axes, (("screens on tuning seeds", PUSH_SCREENS),
+                                        ("on seeds never tuned on", PUSH_DEFAULTS))):
         curves = {}
-        for name, label, sub in runs:
+        for name, label, sub in runs:  # a folder not (yet) there is left out; its label names its seeds
             folder = Path(data) / sub
-            if not list(folder.glob("seed*/progress.csv")):
-                continue
-            steps, values, n = load_curves(folder.parent)[folder.name]
-            curves[f"{name}_{label}"] = (steps, trailing_mean(values, window), n)
+            loaded = load_curves(folder.parent).get(folder.name) if folder.is_dir() else None
+            if loaded is not None:
+                steps, values, n = loaded
+                curves[f"{name}_{label}"] = (steps, trailing_mean(values, window), n)
         if not curves:
             raise FileNotFoundError(f"no runs under {Path(data)}/{runs[0][2]} or the other folders of "
                                     "esm_lite.figures.PUSH_SCREENS / PUSH_DEFAULTS (data/RESULTS.md has the commands)")

@@ -33,7 +33,7 @@ def _renderer(model, width: int, height: int):
 def frame(env, task: str, width: int = 320, height: int = 240, renderer=None, distance: float = 1.4) -> np.ndarray:
     """(height, width, 3) uint8 image of ``env`` (a task's environment) as it is now: mazes
     straight from above over the whole map, the Fetch tasks from the front and above, from
-    ``distance`` metres (1.4: the whole table; 0.8: close on the block)."""
+    ``distance`` metres (1.4: the whole table and arm; 1.0: closer on the block, as the push strip)."""
     import mujoco
 
     t, inner = get_task(task), env.unwrapped

@@ -130,13 +130,13 @@ class Run:
         self.dir.mkdir(parents=True, exist_ok=True)
         _atomic_write_text(self.config_path, json.dumps(record, indent=2))
 
-    def final_test(self) -> dict | None:
-        """final_test.json if it tests the run as it is now (the same env steps), else None:
-        a run continued after its final test needs testing again."""
+    def final_test(self, env_steps: int | None = None) -> dict | None:
+        """final_test.json if it tests the run at ``env_steps`` (default: as it is now, its last
+        epoch), else None: a run continued after its final test needs testing again."""
         if not self.final_test_path.exists():
             return None
         record = json.loads(self.final_test_path.read_text())
-        return record if record.get("env_steps") == self.steps_done() else None
+        return record if record.get("env_steps") == (self.steps_done() if env_steps is None else env_steps) else None
 
     def write_final_test(self, record: dict) -> None:
         _atomic_write_text(self.final_test_path, json.dumps(record, indent=2))

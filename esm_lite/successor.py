@@ -49,6 +49,12 @@ def bootstrap_target(agent, batch: dict, phi_state: str) -> torch.Tensor:
 
 def load_run(run_dir: str | Path):
     """(config, agent, buffer) of the run in ``run_dir``, as its last checkpoint left them."""
+    return load_run_counters(run_dir)[:3]
+
+
+def load_run_counters(run_dir: str | Path):
+    """(config, agent, buffer, counters) as ``load_run``, with the checkpoint's counters (its
+    epoch, env_steps, episodes, updates): what the loaded agent was trained for."""
     run = Run(run_dir)
     state = run.load_checkpoint()
     if state is None:
@@ -62,7 +68,7 @@ def load_run(run_dir: str | Path):
                            space["observation"].shape[0], space["desired_goal"].shape[0], agent.act_dim)
     buffer.load_state_dict(state["buffer"])
     env.close()
-    return config, agent, buffer
+    return config, agent, buffer, dict(state["counters"])
 
 
 def psi_similarity(agent, batch: dict) -> np.ndarray:

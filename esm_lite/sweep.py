@@ -287,7 +287,7 @@ def summarize_run(run_dir: str | os.PathLike, until: int | None = None) -> dict:
     summary["held_0.9"] = held_share(rows, 0.9)
     summary["final_test"] = last.get("test_success")
     summary["final_behavior"] = last.get("behavior_success")
-    fresh = run.final_test() if until is None else None  # python -m esm_lite evaluate, at the run's last epoch
+    fresh = run.final_test(int(last["env_steps"])) if last else None  # python -m esm_lite evaluate, at the last row read
     summary["final_fresh"] = fresh["success"] if fresh else None
     summary["final_fresh_episodes"] = fresh["episodes"] if fresh else None
     summary["evaluations"] = len(rows)
@@ -320,8 +320,8 @@ def _fmt(x, pattern="{:.2f}"):
 
 def report(folder: str | os.PathLike, write_csv: bool = True, until: int | None = None) -> str:
     """A Markdown table per setting (median over its seeds) of the runs under ``folder``;
-    writes ``folder/summary.csv`` with one row per run. "final, fresh goals": the test success
-    of ``python -m esm_lite evaluate`` (final_test.json) where a run has one for its last epoch. ``until``: read every run only up to
+    writes ``folder/summary.csv`` with one row per run. "final, fresh resets": the test success
+    of ``python -m esm_lite evaluate`` (final_test.json) where a run has one for its last row read. ``until``: read every run only up to
     that many env steps (to compare runs of different budgets at the same one)."""
     import csv
 
@@ -339,7 +339,7 @@ def report(folder: str | os.PathLike, write_csv: bool = True, until: int | None 
             writer.writeheader()
             writer.writerows(summaries)
     lines = ["| setting | seeds | env steps | steps to 0.5 | steps to 0.9 (reached) | held >= 0.9 after first (min) "
-             "| final test (min) | final, fresh goals (min) | final behaviour | wall-clock s |",
+             "| final test (min) | final, fresh resets (min) | final behaviour | wall-clock s |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for setting, runs in sorted(groups.items()):
         budget = statistics.median(r["env_steps"] for r in runs)
@@ -347,8 +347,9 @@ def report(folder: str | os.PathLike, write_csv: bool = True, until: int | None 
         finals = [r["final_test"] for r in runs if r["final_test"] is not None]
         behav = [r["final_behavior"] for r in runs if r["final_behavior"] is not None]
         fresh = [r["final_fresh"] for r in runs if r["final_fresh"] is not None]
-        fresh_cell = (f"{statistics.median(fresh):.2f} ({min(fresh):.2f}), {len(fresh)} of {len(runs)} runs"
-                      if fresh else "-")
+        episodes = sorted({r["final_fresh_episodes"] for r in runs if r["final_fresh"] is not None})
+        fresh_cell = (f"{statistics.median(fresh):.2f} ({min(fresh):.2f}), {len(fresh)} of {len(runs)} runs x "
+                      f"{'-'.join(map(str, episodes[::max(1, len(episodes) - 1)]))} episodes" if fresh else "-")
         walls = [r["wall_s"] for r in runs if r["wall_s"] is not None]
         reached = sum(r["steps_to_0.9"] is not None for r in runs)
         seeds = ",".join(str(r["seed"]) for r in sorted(runs, key=lambda r: r["seed"] or 0))

@@ -231,8 +231,9 @@ def evaluate(test_pool: EnvPool, task: Task, agent: DDPG, seed: int) -> float:
 
 
 def final_test(task: Task, agent: DDPG, seed: int, episodes: int = 100, pool_size: int = 10) -> np.ndarray:
-    """(episodes,) bool: success of the deterministic policy on ``episodes`` desired goals from
-    reset stream FINAL_STREAM, which neither training nor its evaluations use. progress.csv's test
+    """(episodes,) bool: success of the deterministic policy on the desired goals of ``episodes``
+    resets from stream FINAL_STREAM, which neither training nor its evaluations use (on Fetch each
+    reset draws a new block and goal; on the mazes start and goal are fixed). progress.csv's test
     success is measured on the same ``n_test_episodes`` goals every epoch (a 0.1-coarse measure on
     10 fixed goals); this is the finer, held-out measure of where a run ended
     (``python -m esm_lite evaluate``)."""
