@@ -335,3 +335,20 @@ def test_device_auto_is_the_cpu_here_and_cuda_is_refused_without_a_gpu(tmp_path)
     b = train(tiny_config(device="auto"), tmp_path / "auto", progress_bar=False)
     if not torch.cuda.is_available():
         assert rows_without_wall_clock(a.progress_path) == rows_without_wall_clock(b.progress_path)
+
+
+def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "foundation.py"
+    spec = importlib.util.spec_from_file_location("foundation_benchmark", path)
+    foundation = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(foundation)
+    run = train(tiny_config("point-umaze", steps=600), tmp_path / "run", progress_bar=False)
+    foundation.where_test([run.dir])
+    head, cells = capsys.readouterr().out.strip().splitlines()
+    last = read_progress(run.progress_path)[-1]
+    assert f"test success {last['test_success']:.1f}" in head  # the checkpoint is the policy the last evaluation saw
+    ends = cells.split("(the goal is 6)")[1].split()
+    assert len(ends) == 10 and all(0 <= int(e.split(":")[1]) <= 6 for e in ends)
