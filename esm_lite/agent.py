@@ -259,7 +259,11 @@ class DDPG:
     def td_target(self, batch: dict) -> torch.Tensor:
         """Eq. (3)'s target, clipped to the reachable return range [0, max_return]:
         y = r + gamma (1 - r) Q'(s', g, pi'(s', g)) when success ends the episode, else
-        y = r + gamma Q'(s', g, pi'(s', g))."""
+        y = r + gamma Q'(s', g, pi'(s', g)). With ``n_step`` > 1, over the next m <= n steps:
+        y = sum_k gamma^(k-1) r_k A_(k-1) + gamma^m A_m Q'(s_(t+m), g, pi'(s_(t+m), g)), where
+        A_k = prod_(j<=k) (1 - r_j) when success ends the episode (else 1)."""
+        if getattr(self.settings, "n_step", 1) > 1:
+            return self.n_step_target(batch)
         with torch.no_grad():
             o2, g = self.inputs(batch["next_obs"], batch["goal"])
             a2, phi_next = self.target_action(o2, g), self.phi_inputs(batch)[1]
@@ -269,6 +273,27 @@ class DDPG:
             r = self.tensor(batch["reward"])
             alive = 1.0 - r if self.settings.terminal_on_success else torch.ones_like(r)
             return (r + self.settings.gamma * alive * q_next).clamp(0.0, self.max_return)
+
+    def n_step_target(self, batch: dict) -> torch.Tensor:
+        """``td_target`` for ``n_step`` > 1 (the UVFA critic; the minibatch's n_rewards, n_len, n_obs)."""
+        with torch.no_grad():
+            on, g = self.inputs(batch["n_obs"], batch["goal"])
+            an = self.target_action(on, g)
+            q_next = self.critic_target(on, g, an)
+            if self.settings.twin_q:
+                q_next = torch.minimum(q_next, self.critic2_target(on, g, an))
+            r, m = self.tensor(batch["n_rewards"]), self.tensor(batch["n_len"])
+            steps = torch.arange(r.shape[1], dtype=r.dtype, device=r.device)
+            r = r * (steps < m[:, None])  # the rewards within the episode
+            gamma = self.settings.gamma
+            if self.settings.terminal_on_success:
+                alive = torch.cumprod(1.0 - r, dim=1)  # A_k: no success in steps 1..k
+                before = torch.cat([torch.ones_like(r[:, :1]), alive[:, :-1]], dim=1)
+                after = alive[:, -1]
+            else:
+                before, after = torch.ones_like(r), torch.ones_like(m)
+            returns = (gamma ** steps * r * before).sum(dim=1)
+            return (returns + gamma ** m * after * q_next).clamp(0.0, self.max_return)
 
     def critic_loss(self, batch: dict) -> torch.Tensor:
         """Squared TD error of Eq. (3) (with ``twin_q``, the mean over both critics)."""

@@ -70,14 +70,17 @@ class EpisodeBuffer:
         return t + 1 + np.floor(rng.random(len(t)) * span).astype(np.int64)
 
     def sample(self, batch_size: int, rng: np.random.Generator, relabel_prob: float, task,
-               relabel_other: float = 0.0, moved_weight: float = 1.0) -> dict:
+               relabel_other: float = 0.0, moved_weight: float = 1.0, n_step: int = 1) -> dict:
         """A minibatch with goals relabelled by ``future`` with probability ``relabel_prob``,
         with probability ``relabel_other`` by the achieved goal of a transition drawn from the
         whole buffer (spitis/mrl's ``achieved`` mix: mostly a goal this episode never reached),
         else kept as the behaviour goal; rewarded by ``task.compute_reward`` on the goals.
         Episodes whose achieved goal moved farther than ``task.distance_threshold`` (on Fetch,
         those that moved a block) are drawn ``moved_weight`` times as often as the others (a
-        simple form of Zhao and Tresp's energy-based prioritisation; 1: uniform, as HER)."""
+        simple form of Zhao and Tresp's energy-based prioritisation; 1: uniform, as HER).
+        With ``n_step`` > 1 the batch also holds, for the n-step TD target, ``n_rewards`` (B, n): the
+        rewards of steps t+1..t+n on the batch's goal (0 past the episode's end), ``n_len`` (B,): how
+        many of them lie within the episode, and ``n_obs``: the state after them (s_{t+n_len})."""
         if not (0.0 <= relabel_prob <= 1.0 and 0.0 <= relabel_other <= 1.0 - relabel_prob + 1e-12):
             raise ValueError(f"relabel_prob ({relabel_prob}) and relabel_other ({relabel_other}) must be "
                              "probabilities summing to at most 1")
@@ -95,7 +98,16 @@ class EpisodeBuffer:
             other_ep, other_t = self.sample_transitions(batch_size, rng)
             goal = np.where(other[:, None], self.ag[other_ep, other_t + 1], goal)
         ag_next = self.ag[ep, t + 1]
-        return {
+        extra = {}
+        if n_step > 1:  # (no draws: the minibatch is the same as with n_step 1)
+            n_len = np.minimum(n_step, self.length[ep] - t)
+            k = np.arange(1, n_step + 1)
+            steps = np.minimum(t[:, None] + k, self.length[ep][:, None])  # (B, n), repeating the last state
+            ags = self.ag[ep[:, None], steps]
+            rewards = task.compute_reward(ags, np.broadcast_to(goal[:, None], ags.shape))
+            extra = {"n_rewards": np.where(k <= n_len[:, None], rewards, 0.0).astype(np.float32),
+                     "n_len": n_len, "n_obs": self.obs[ep, t + n_len]}
+        return {**extra,
             "obs": self.obs[ep, t],
             "next_obs": self.obs[ep, t + 1],
             "next2_obs": self.obs[ep, np.minimum(t + 2, self.length[ep])],  # s'', or s' at the end

@@ -359,7 +359,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     pending = InProgress(rollout_steps(pool, task, act, seeds, choose, rng))
                 for _ in range(n_updates):
                     batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task, config.relabel_other,
-                                             config.moved_weight)
+                                             config.moved_weight, config.n_step)
                                for _ in range(agent.batches_per_update)]
                     losses.append(agent.update(*batches))
                     counters["updates"] += 1

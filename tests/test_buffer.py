@@ -156,3 +156,23 @@ def test_goal_moved_reads_each_episode_up_to_its_length():
     for ag, L in ((still, 4), (moved, 4), (short, 2)):
         buffer.store_episode(np.zeros((L + 1, 2)), ag[: L + 1], np.zeros((L, 1)), ag[-1], ag[-1], False)
     assert buffer.goal_moved(0.1).tolist() == [False, True, False]
+
+
+def test_n_step_rewards_follow_the_episode_and_stop_at_its_end():
+    task = get_task("point-umaze")  # success within 0.45
+    buffer = EpisodeBuffer(2, 6, 3, 2, 2)
+    ag = np.array([[0.0, 0], [1, 0], [2, 0], [3, 0], [4, 0]], np.float32)  # one unit per step
+    obs = np.concatenate([ag, np.arange(5, dtype=np.float32)[:, None]], axis=1)  # last column: the step
+    buffer.store_episode(obs, ag, np.zeros((4, 2)), ag[-1], ag[-1], False)
+    rng = np.random.default_rng(0)
+    one = buffer.sample(256, rng, relabel_prob=0.8, task=task)
+    batch = buffer.sample(256, np.random.default_rng(0), relabel_prob=0.8, task=task, n_step=3)
+    for key in one:  # n-step adds to the minibatch, draws nothing more
+        np.testing.assert_array_equal(batch[key], one[key])
+    t, goal_x = batch["t"], batch["goal"][:, 0]
+    np.testing.assert_array_equal(batch["n_len"], np.minimum(3, 4 - t))
+    np.testing.assert_array_equal(batch["n_obs"][:, -1], t + batch["n_len"])  # the state after those steps
+    for k in range(3):  # step t+k+1 reached the goal, within the episode
+        expected = ((t + k + 1 == goal_x) & (k < batch["n_len"])).astype(np.float32)
+        np.testing.assert_array_equal(batch["n_rewards"][:, k], expected)
+    np.testing.assert_array_equal(batch["n_rewards"][:, 0], batch["reward"])

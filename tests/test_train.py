@@ -352,3 +352,43 @@ def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):
     assert f"test success {last['test_success']:.1f}" in head  # the checkpoint is the policy the last evaluation saw
     ends = cells.split("(the goal is 6)")[1].split()
     assert len(ends) == 10 and all(0 <= int(e.split(":")[1]) <= 6 for e in ends)
+
+
+@pytest.mark.parametrize("terminal", [1, 0])
+def test_n_step_target_sums_the_rewards_then_bootstraps(terminal):
+    import torch
+
+    from esm_lite.tasks import get_task
+    from esm_lite.train import make_agent
+
+    gamma = 0.9
+    one = make_agent(tiny_config(terminal_on_success=terminal, gamma=gamma), get_task("fetch-reach").make_env())
+    agent = make_agent(tiny_config(terminal_on_success=terminal, gamma=gamma, n_step=3), get_task("fetch-reach").make_env())
+    agent.load_state_dict(one.state_dict())
+    rng = np.random.default_rng(0)
+    obs, nxt, goal = (rng.normal(size=(6, k)).astype(np.float32) for k in (10, 10, 3))
+    rewards = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 1], [0, 0, 1], [0, 1, 0], [1, 1, 0]], np.float32)
+    n_len = np.array([3, 3, 3, 3, 2, 1])  # (rewards past n_len do not count)
+    batch = {"obs": obs, "goal": goal, "n_obs": nxt, "n_rewards": rewards, "n_len": n_len}
+    with torch.no_grad():
+        q = agent.critic_target(*agent.inputs(nxt, goal), agent.actor_target(*agent.inputs(nxt, goal))).numpy()
+    expected = []
+    for r, m, qn in zip(rewards, n_len, q):
+        y, alive = 0.0, 1.0
+        for k in range(m):
+            y += gamma ** k * r[k] * alive
+            alive *= (1 - r[k]) if terminal else 1.0
+        expected.append(y + gamma ** m * alive * qn)
+    top = agent.max_return
+    np.testing.assert_allclose(agent.td_target(batch).numpy(), np.clip(expected, 0, top), rtol=1e-5, atol=1e-6)
+    # one step of it is Eq. (3)'s target
+    single = {"obs": obs, "goal": goal, "next_obs": nxt, "reward": rewards[:, 0]}
+    np.testing.assert_allclose(agent.n_step_target({**batch, "n_rewards": rewards[:, :1], "n_len": np.ones(6)}).numpy(),
+                               one.td_target(single).numpy(), rtol=1e-6)
+
+
+def test_n_step_runs_train_and_the_successor_critic_refuses_them(tmp_path):
+    run = train(tiny_config("point-umaze", steps=600, n_step=5), tmp_path / "run", progress_bar=False)
+    assert len(read_progress(run.progress_path)) >= 1
+    with pytest.raises(ValueError, match="--n-step"):
+        tiny_config("point-umaze", critic="successor", n_step=2).validate()
