@@ -374,6 +374,37 @@ def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: in
     return fig
 
 
+MAZE_N_STEP = ("uvfa-her", "uvfa-her_n_step=16")  # the defaults, and the TD target over 16 steps
+
+
+def maze_n_step(data: str | Path = DATA, tasks=("point-umaze", "point-medium", "point-smaze"), budget: int = 40_000):
+    """HER on the UVFA critic with the maze defaults against the same with ``--n-step 16``, one panel per
+    maze (``data/benchmarks/TASK/{uvfa-her,uvfa-her_n_step=16}/seedK/``, seeds never tuned on), test
+    success up to ``budget`` env steps."""
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 4.4), sharey=True)
+    for ax, task in zip(np.atleast_1d(axes), tasks):
+        folder = Path(data) / "benchmarks" / task
+        curves, missing = {}, FileNotFoundError(f"no runs under {folder}/{{{','.join(MAZE_N_STEP)}}}/; "
+                                                 "see data/RESULTS.md for the commands")
+        try:
+            grid = curves_on_step_grid(folder, "test_success", points=80)
+        except FileNotFoundError:
+            raise missing from None
+        for name, (steps, values, n) in grid.items():
+            if name in MAZE_N_STEP:
+                keep = steps <= budget
+                curves[name] = (steps[keep], values[:, keep], n)
+        if not curves:
+            raise missing
+        plot_median_band(ax, dict(sorted(curves.items())), "test success rate (desired goal)")
+        ax.set_xlim(0, budget)
+        ax.set_title(f"{task}: median, 25-75th pct; to {budget:,} env steps", fontsize=9)
+    fig.suptitle("n-step TD targets on the mazes: HER, UVFA, the maze defaults (0.5 updates per env step, batch 256, "
+                 "3x64), seeds never tuned on", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 PUSH_SCREENS = (  # (method, label, run folder under data/): the fetch-push screens on tuning seeds
     ("uvfa-her", "random steps 10k + moved x10; seed 100",
      "sweeps/fetch-push-screens/round2/uvfa-her_moved_weight=10.0_random_steps=10000"),
@@ -441,7 +472,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
-           "push-levers": push_levers}
+           "push-levers": push_levers, "maze-n-step": maze_n_step}
 
 
 def save(fig, path: str | Path) -> Path:

@@ -170,6 +170,28 @@ def test_maze_defaults_figure_is_drawn_from_data(tmp_path):
         maze_defaults(data=tmp_path / "empty")
 
 
+def test_maze_n_step_figure_has_a_panel_per_maze_and_a_curve_per_setting(tmp_path):
+    from esm_lite.figures import maze_n_step
+    for task in ("point-umaze", "point-smaze"):
+        for variant in ("uvfa-her", "uvfa-her_n_step=16", "uvfa-her_n_step=4"):
+            for seed in range(2):
+                folder = tmp_path / "benchmarks" / task / variant / f"seed{seed}"
+                folder.mkdir(parents=True)
+                with open(folder / "progress.csv", "w", newline="") as fh:
+                    writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+                    writer.writeheader()
+                    for i, s in enumerate(range(1000, 50_000, 3000)):
+                        writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
+                                         "test_success": float(s > 20_000 and "n_step=16" in variant)})
+    fig = maze_n_step(data=tmp_path, tasks=("point-umaze", "point-smaze"))
+    assert len(fig.axes) == 2 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
+    lines = fig.axes[0].get_lines()
+    assert len(lines) == 2  # the defaults and n_step 16; other settings are left out
+    assert max(lines[0].get_ydata()) == 0 and lines[1].get_ydata()[-1] == 1
+    with pytest.raises(FileNotFoundError, match="no runs under"):
+        maze_n_step(data=tmp_path, tasks=("point-medium",))
+
+
 def test_exploration_figure_reads_the_share_of_the_path_to_the_goal(tmp_path):
     from esm_lite.figures import fig2_explore
     fake_fig2_data(tmp_path)
