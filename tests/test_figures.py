@@ -151,19 +151,23 @@ def test_behaviour_goal_stats_reads_rollouts(tmp_path):
     assert behaviour_goal_stats(run, "point-umaze", parts=7) is None
 
 
+def write_step_run(folder, succeeds: bool = True) -> None:
+    """A fake maze run: an evaluation every 3,000 env steps to 49,000, test success 1 after 20,000 (or never)."""
+    folder.mkdir(parents=True)
+    with open(folder / "progress.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        for i, s in enumerate(range(1000, 50_000, 3000)):
+            writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
+                             "test_success": float(s > 20_000 and succeeds)})
+
+
 def test_maze_defaults_figure_is_drawn_from_data(tmp_path):
     from esm_lite.figures import maze_defaults
     for sub in ("", "before-stable-defaults/"):
         for variant in ("uvfa-her", "successor-her"):
             for seed in range(2):
-                folder = tmp_path / "benchmarks" / "point-umaze" / f"{sub}{variant}" / f"seed{seed}"
-                folder.mkdir(parents=True)
-                with open(folder / "progress.csv", "w", newline="") as fh:
-                    writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-                    writer.writeheader()
-                    for i, s in enumerate(range(1000, 50_000, 3000)):
-                        writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
-                                         "test_success": float(s > 20_000)})
+                write_step_run(tmp_path / "benchmarks" / "point-umaze" / f"{sub}{variant}" / f"seed{seed}")
     fig = maze_defaults(data=tmp_path)
     assert len(fig.axes) == 2 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
     with pytest.raises(FileNotFoundError, match="no runs under"):
@@ -175,14 +179,7 @@ def test_maze_n_step_figure_has_a_panel_per_maze_and_a_curve_per_setting(tmp_pat
     for task in ("point-umaze", "point-smaze"):
         for variant in ("uvfa-her", "uvfa-her_n_step=16", "uvfa-her_n_step=4"):
             for seed in range(2):
-                folder = tmp_path / "benchmarks" / task / variant / f"seed{seed}"
-                folder.mkdir(parents=True)
-                with open(folder / "progress.csv", "w", newline="") as fh:
-                    writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-                    writer.writeheader()
-                    for i, s in enumerate(range(1000, 50_000, 3000)):
-                        writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i + 1, "env_steps": s,
-                                         "test_success": float(s > 20_000 and "n_step=16" in variant)})
+                write_step_run(tmp_path / "benchmarks" / task / variant / f"seed{seed}", "n_step=16" in variant)
     fig = maze_n_step(data=tmp_path, tasks=("point-umaze", "point-smaze"))
     assert len(fig.axes) == 2 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
     lines = fig.axes[0].get_lines()
