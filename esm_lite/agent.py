@@ -266,22 +266,24 @@ class DDPG:
             return self.n_step_target(batch)
         with torch.no_grad():
             o2, g = self.inputs(batch["next_obs"], batch["goal"])
-            a2, phi_next = self.target_action(o2, g), self.phi_inputs(batch)[1]
-            q_next = self.critic_target(o2, g, a2, phi_next)
-            if self.settings.twin_q:
-                q_next = torch.minimum(q_next, self.critic2_target(o2, g, a2, phi_next))
+            q_next = self.target_q(o2, g, self.phi_inputs(batch)[1])
             r = self.tensor(batch["reward"])
             alive = 1.0 - r if self.settings.terminal_on_success else torch.ones_like(r)
             return (r + self.settings.gamma * alive * q_next).clamp(0.0, self.max_return)
 
+    def target_q(self, o2, g, phi_next=None) -> torch.Tensor:
+        """Q'(s', g, pi'(s', g)) of the target critic (with ``twin_q``, the smaller of the two),
+        from normalised inputs."""
+        a2 = self.target_action(o2, g)
+        q_next = self.critic_target(o2, g, a2, phi_next)
+        if self.settings.twin_q:
+            q_next = torch.minimum(q_next, self.critic2_target(o2, g, a2, phi_next))
+        return q_next
+
     def n_step_target(self, batch: dict) -> torch.Tensor:
         """``td_target`` for ``n_step`` > 1 (the UVFA critic; the minibatch's n_rewards, n_len, n_obs)."""
         with torch.no_grad():
-            on, g = self.inputs(batch["n_obs"], batch["goal"])
-            an = self.target_action(on, g)
-            q_next = self.critic_target(on, g, an)
-            if self.settings.twin_q:
-                q_next = torch.minimum(q_next, self.critic2_target(on, g, an))
+            q_next = self.target_q(*self.inputs(batch["n_obs"], batch["goal"]))
             r, m = self.tensor(batch["n_rewards"]), self.tensor(batch["n_len"])
             steps = torch.arange(r.shape[1], dtype=r.dtype, device=r.device)
             r = r * (steps < m[:, None])  # the rewards within the episode
