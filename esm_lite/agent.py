@@ -281,9 +281,13 @@ class DDPG:
         return q_next
 
     def n_step_target(self, batch: dict) -> torch.Tensor:
-        """``td_target`` for ``n_step`` > 1 (the UVFA critic; the minibatch's n_rewards, n_len, n_obs)."""
+        """``td_target`` for ``n_step`` > 1, from the minibatch's n_rewards, n_len, n_obs. For the
+        successor critic the bootstrap is psi'(s_(t+m), a')^T phi'(s_(t+m), g) (the current-state
+        reading; phi'(g) with ``phi_state`` goal): the same scalar target, so psi and phi each
+        step on it as on Eq. (3)'s."""
         with torch.no_grad():
-            q_next = self.target_q(*self.inputs(batch["n_obs"], batch["goal"]))
+            o_n, g = self.inputs(batch["n_obs"], batch["goal"])
+            q_next = self.target_q(o_n, g, o_n)
             r, m = self.tensor(batch["n_rewards"]), self.tensor(batch["n_len"])
             steps = torch.arange(r.shape[1], dtype=r.dtype, device=r.device)
             r = r * (steps < m[:, None])  # the rewards within the episode

@@ -40,7 +40,7 @@ class TrainConfig:
     critic_lr: float = _f(1e-3, "critic learning rate (Table II)", low=0.0, low_open=True)
     gamma: float = _f(0.98, "discount factor", low=0.0, high=1.0, low_open=True, high_open=True)
     terminal_on_success: int = _f(1, "1: reaching the goal ends the episode in the TD target (returns in [0, 1]); 0: the reward continues, returns in [0, 1/(1-gamma)] (the DDPG+HER baseline's -1/0 reward shifted by 1)", choices=(0, 1))
-    n_step: int = _f(1, "TD target over the next n env steps: their rewards (each on the minibatch's goal; with --terminal-on-success 1 the return stops at the first success) plus gamma^n Q' at the state n steps on, fewer where the episode ends first (1: Eq. (3)); a faster backup along long paths, biased by the exploration in those n steps; UVFA critic only", low=1)
+    n_step: int = _f(1, "TD target over the next n env steps: their rewards (each on the minibatch's goal; with --terminal-on-success 1 the return stops at the first success) plus gamma^n Q' at the state n steps on, fewer where the episode ends first (1: Eq. (3)); a faster backup along long paths, biased by the exploration in those n steps; either critic (the successor critic with --phi-state current or goal)", low=1)
     polyak: float = _f(0.95, "Polyak coefficient of the target networks (Table II)", low=0.0, high=1.0, high_open=True)
     target_update: str = _f("update", "when Polyak averaging runs: after every update, or once per cycle (the DDPG+HER baseline's schedule)", choices=("update", "cycle"))
     # 0.02 is the usual DDPG+HER weight 1.0 of the -1/0 reward rescaled to returns in [0, 1]:
@@ -112,9 +112,10 @@ class TrainConfig:
         if self.clip_uvfa and self.critic != "uvfa":
             raise ValueError("--clip-uvfa 1 bounds the UVFA critic's gradient; the successor critic's blocks are "
                              "bounded by --grad-clip already: drop --clip-uvfa, or use --critic uvfa")
-        if self.n_step > 1 and self.critic != "uvfa":
-            raise ValueError("--n-step > 1 is a target of the UVFA critic (the successor critic's psi and phi "
-                             "targets are one-step, Alg. 1): use --critic uvfa, or --n-step 1")
+        if self.n_step > 1 and self.critic == "successor" and self.phi_state == "next":
+            raise ValueError("--n-step > 1 with --phi-state next would need phi at the state after s_(t+n), "
+                             "which no stored transition has (the maze defaults set --n-step 16): use --phi-state "
+                             "current or goal, or --n-step 1")
         if self.successor_batches != 2 and self.critic != "successor":
             raise ValueError("--successor-batches sets the successor critic's minibatches per update; the UVFA "
                              "critic takes one: drop it, or use --critic successor")

@@ -190,8 +190,11 @@ def _fetch(env_id: str, description: str, goal_blocks: int = 1, **train_defaults
 # - action_l2 0.01: with 1 the point mass barely moves, with 0.001 or 0.05 tuning seeds failed.
 # - eval_every 1000: an evaluation every 1,000 env steps for every selector (the tuning runs
 #   evaluated every 5 cycles; when evaluations happen does not change training).
+# - n_step 16: the TD target over 16 env steps (rounds 11-12: it held point-umaze on every tuning
+#   seed with UVFA, reached point-large where 1-step never did, and took the successor critic to 0.9
+#   on 2 of 3 tuning seeds against 1 of 3); runs stored before it have n_step 1 in their config.
 _MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, eval_every=1000, updates_per_step=0.5, hidden=64,
-                      action_l2=0.01, gamma=0.99, twin_q=1, actor_lr=3e-4, polyak=0.98)
+                      action_l2=0.01, gamma=0.99, twin_q=1, actor_lr=3e-4, polyak=0.98, n_step=16)
 
 TASKS: dict[str, Task] = {
     name: Task(name=name, **spec)

@@ -182,7 +182,7 @@ def test_omega_cutoff_reads_q_from_each_rollouts_own_start():
 
 
 def test_omega_refuses_the_next_state_reading():
-    config = make_config(goals="omega", critic="successor", phi_state="next")
+    config = make_config(goals="omega", critic="successor", phi_state="next", n_step=1)
     buffer = filled_buffer()
     with pytest.raises(ValueError, match="use --phi-state current"):
         goals.make_selector("omega", config).inspect(DESIRED, buffer, make_agent(config, buffer),

@@ -354,16 +354,17 @@ def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):
     assert len(ends) == 10 and all(0 <= int(e.split(":")[1]) <= 6 for e in ends)
 
 
-@pytest.mark.parametrize("terminal", [1, 0])
-def test_n_step_target_sums_the_rewards_then_bootstraps(terminal):
+@pytest.mark.parametrize("critic,terminal,phi_state", [("uvfa", 1, "current"), ("uvfa", 0, "current"),
+                                                      ("successor", 1, "current"), ("successor", 1, "goal")])
+def test_n_step_target_sums_the_rewards_then_bootstraps(critic, terminal, phi_state):
     import torch
 
     from esm_lite.tasks import get_task
     from esm_lite.train import make_agent
 
-    gamma = 0.9
-    one = make_agent(tiny_config(terminal_on_success=terminal, gamma=gamma), get_task("fetch-reach").make_env())
-    agent = make_agent(tiny_config(terminal_on_success=terminal, gamma=gamma, n_step=3), get_task("fetch-reach").make_env())
+    gamma, settings = 0.9, dict(critic=critic, terminal_on_success=terminal, gamma=0.9, phi_state=phi_state)
+    one = make_agent(tiny_config(**settings), get_task("fetch-reach").make_env())
+    agent = make_agent(tiny_config(**settings, n_step=3), get_task("fetch-reach").make_env())
     agent.load_state_dict(one.state_dict())
     rng = np.random.default_rng(0)
     obs, nxt, goal = (rng.normal(size=(6, k)).astype(np.float32) for k in (10, 10, 3))
@@ -371,7 +372,8 @@ def test_n_step_target_sums_the_rewards_then_bootstraps(terminal):
     n_len = np.array([3, 3, 3, 3, 2, 1])  # (rewards past n_len do not count)
     batch = {"obs": obs, "goal": goal, "n_obs": nxt, "n_rewards": rewards, "n_len": n_len}
     with torch.no_grad():
-        q = agent.critic_target(*agent.inputs(nxt, goal), agent.actor_target(*agent.inputs(nxt, goal))).numpy()
+        o_n, g = agent.inputs(nxt, goal)  # the successor critic's phi' sees the state n steps on
+        q = agent.critic_target(o_n, g, agent.actor_target(o_n, g), o_n).numpy()
     expected = []
     for r, m, qn in zip(rewards, n_len, q):
         y, alive = 0.0, 1.0
@@ -387,8 +389,9 @@ def test_n_step_target_sums_the_rewards_then_bootstraps(terminal):
                                one.td_target(single).numpy(), rtol=1e-6)
 
 
-def test_n_step_runs_train_and_the_successor_critic_refuses_them(tmp_path):
-    run = train(tiny_config("point-umaze", steps=600, n_step=5), tmp_path / "run", progress_bar=False)
+@pytest.mark.parametrize("critic", ["uvfa", "successor"])
+def test_n_step_runs_train_and_the_next_state_reading_refuses_them(tmp_path, critic):
+    run = train(tiny_config("point-umaze", critic=critic, steps=600, n_step=5), tmp_path / "run", progress_bar=False)
     assert len(read_progress(run.progress_path)) >= 1
-    with pytest.raises(ValueError, match="--n-step"):
-        tiny_config("point-umaze", critic="successor", n_step=2).validate()
+    with pytest.raises(ValueError, match="--n-step.*--phi-state"):
+        tiny_config("point-umaze", critic="successor", phi_state="next", n_step=2).validate()
