@@ -1,7 +1,7 @@
 """Benchmarks of the DDPG+HER foundation; prints measured figures (not a test).
 
     python benchmarks/foundation.py reach        # fetch-reach, UVFA, seeds 0-2, 5,000 steps
-    python benchmarks/foundation.py umaze        # point-umaze, UVFA, seeds 0-4, 40,000 steps
+    python benchmarks/foundation.py umaze        # point-umaze, UVFA, seeds 0-4, 40,000 steps, the maze defaults
     python benchmarks/foundation.py umaze --critic successor   # the same with the successor Q-net
     python benchmarks/foundation.py push         # fetch-push, 300,000 steps, 1 seed (long: run with nohup)
     python benchmarks/foundation.py push-large   # fetch-push at the published result's scale, 3 seeds (for a GPU machine)
@@ -12,7 +12,8 @@
 
 reach, umaze and push are sweep declarations (``esm_lite.sweep.Sweep``): each prints the
 ``python -m esm_lite sweep`` command it equals, runs what is not finished into
-data/benchmarks/TASK/CRITIC-her/seedK/ (continuing interrupted runs), then prints the
+data/benchmarks/TASK/CRITIC-her/seedK/ (umaze: CRITIC-her_n_step=16, the default named, beside the stored
+1-step runs in CRITIC-her_n_step=1; continuing interrupted runs), then prints the
 ``python -m esm_lite report`` table of that folder.
 """
 from __future__ import annotations
@@ -53,7 +54,7 @@ def sweeps(critic: str = "uvfa") -> dict[str, Sweep]:
         "push-large": Sweep(str(DATA / "fetch-push" / "large-scale"),
                             dict(task="fetch-push", critic=critic, steps=300_000, **PUSH_LARGE), seeds=(0, 1, 2)),
         "reach": Sweep(str(DATA / "fetch-reach"), dict(task="fetch-reach", critic=critic, steps=5000)),
-        "umaze": Sweep(str(DATA / "point-umaze"), dict(task="point-umaze", critic=critic, steps=40_000),
+        "umaze": Sweep(str(DATA / "point-umaze"), dict(task="point-umaze", critic=critic, steps=40_000, n_step=16),
                        seeds=REPORT_SEEDS),
         "push": Sweep(str(DATA / "fetch-push"), dict(task="fetch-push", critic=critic, steps=300_000), seeds=(0,)),
     }
@@ -218,7 +219,7 @@ if __name__ == "__main__":
         costs()
     elif args.which == "where-test":
         if not args.runs:
-            parser.error("where-test needs run folders, e.g. data/benchmarks/point-smaze/uvfa-her/seed0")
+            parser.error("where-test needs run folders, e.g. data/benchmarks/point-smaze/uvfa-her_n_step=16/seed0")
         where_test(args.runs)
     else:
         sweep = sweeps(args.critic)[args.which]

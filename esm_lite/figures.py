@@ -350,37 +350,45 @@ def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-c
     return fig
 
 
+MAZE_DEFAULT_STAGES = (  # (panel title, folder under data/benchmarks/TASK/, its two method folders)
+    ("before: the old maze defaults", "before-stable-defaults", ("uvfa-her", "successor-her")),
+    ("the stable defaults, 1-step TD target (tuning rounds 1-10)", "", ("uvfa-her_n_step=1", "successor-her_n_step=1")),
+    ("now: 16-step TD target (rounds 11-12; esm_lite.tasks)", "", ("uvfa-her_n_step=16", "successor-her_n_step=16")),
+)
+
+
 def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: int = 40_000):
-    """The maze defaults before and after the tuning sweeps: test success of HER on each
-    critic, from ``data/benchmarks/TASK/CRITIC-her/`` (the stable defaults) and
-    ``.../before-stable-defaults/CRITIC-her/`` (the old ones), read up to ``budget`` steps."""
+    """The maze defaults at each stage of the tuning (``MAZE_DEFAULT_STAGES``, a panel each): test
+    success of HER on each critic, from ``data/benchmarks/TASK/.../CRITIC-her[_n_step=N]/``, read up
+    to ``budget`` steps."""
     folder = Path(data) / "benchmarks" / task
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
-    for ax, (title, sub) in zip(axes, (("before: the old maze defaults", folder / "before-stable-defaults"),
-                                       ("after: the stable maze defaults (esm_lite.tasks)", folder))):
-        names = [n for n in ("uvfa-her", "successor-her") if (sub / n).is_dir()]
+    fig, axes = plt.subplots(1, len(MAZE_DEFAULT_STAGES), figsize=(6 * len(MAZE_DEFAULT_STAGES), 4.4), sharey=True)
+    for ax, (title, sub, wanted) in zip(axes, MAZE_DEFAULT_STAGES):
+        names = [n for n in wanted if (folder / sub / n).is_dir()]
         if not names:
-            raise FileNotFoundError(f"no runs under {sub}/CRITIC-her/; see data/RESULTS.md for the commands")
+            raise FileNotFoundError(f"no runs under {folder / sub}/{{{','.join(wanted)}}}/; "
+                                    "see data/RESULTS.md for the commands")
         curves = {}
-        for name, (steps, values, n) in curves_on_step_grid(sub, "test_success", points=80).items():
+        for name, (steps, values, n) in curves_on_step_grid(folder / sub, "test_success", points=80).items():
             if name in names:
                 keep = steps <= budget
                 curves[name] = (steps[keep], values[:, keep], n)
         plot_median_band(ax, curves, "test success rate (desired goal)")
         ax.set_xlim(0, budget)
         ax.set_title(f"{title}\n{task}: median, 25-75th pct; to {budget:,} env steps", fontsize=9)
-    fig.suptitle("A learner that keeps what it learns: HER on the maze, before and after")
+    fig.suptitle("A learner that keeps what it learns: HER on the maze at each stage of the defaults "
+                 "(seeds never tuned on)")
     fig.tight_layout()
     return fig
 
 
-MAZE_N_STEP = ("uvfa-her", "uvfa-her_n_step=16")  # the defaults, and the TD target over 16 steps
+MAZE_N_STEP = ("uvfa-her_n_step=1", "uvfa-her_n_step=16")  # Eq. (3)'s 1-step target, and 16 steps (the default now)
 
 
 def maze_n_step(data: str | Path = DATA, tasks=("point-umaze", "point-medium", "point-smaze"), budget: int = 40_000):
-    """HER on the UVFA critic with the maze defaults against the same with ``--n-step 16``, one panel per
-    maze (``data/benchmarks/TASK/{uvfa-her,uvfa-her_n_step=16}/seedK/``, seeds never tuned on), test
-    success up to ``budget`` env steps."""
+    """HER on the UVFA critic with the 1-step TD target against the 16-step one (the maze default since
+    round 12), one panel per maze (``data/benchmarks/TASK/{uvfa-her_n_step=1,uvfa-her_n_step=16}/seedK/``,
+    seeds never tuned on), test success up to ``budget`` env steps."""
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 4.4), sharey=True)
     for ax, task in zip(np.atleast_1d(axes), tasks):
         folder = Path(data) / "benchmarks" / task
@@ -399,8 +407,8 @@ def maze_n_step(data: str | Path = DATA, tasks=("point-umaze", "point-medium", "
         plot_median_band(ax, dict(sorted(curves.items())), "test success rate (desired goal)")
         ax.set_xlim(0, budget)
         ax.set_title(f"{task}: median, 25-75th pct; to {budget:,} env steps", fontsize=9)
-    fig.suptitle("n-step TD targets on the mazes: HER, UVFA, the maze defaults (0.5 updates per env step, batch 256, "
-                 "3x64), seeds never tuned on", fontsize=10)
+    fig.suptitle("n-step TD targets on the mazes: HER, UVFA, the maze defaults otherwise (0.5 updates per env step, "
+                 "batch 256, 3x64), seeds never tuned on", fontsize=10)
     fig.tight_layout()
     return fig
 

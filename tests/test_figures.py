@@ -162,14 +162,16 @@ def write_step_run(folder, succeeds: bool = True) -> None:
                              "test_success": float(s > 20_000 and succeeds)})
 
 
-def test_maze_defaults_figure_is_drawn_from_data(tmp_path):
-    from esm_lite.figures import maze_defaults
-    for sub in ("", "before-stable-defaults/"):
-        for variant in ("uvfa-her", "successor-her"):
+def test_maze_defaults_figure_has_a_panel_per_stage(tmp_path):
+    from esm_lite.figures import MAZE_DEFAULT_STAGES, maze_defaults
+    for _, sub, variants in MAZE_DEFAULT_STAGES:
+        for variant in variants:
             for seed in range(2):
-                write_step_run(tmp_path / "benchmarks" / "point-umaze" / f"{sub}{variant}" / f"seed{seed}")
+                write_step_run(tmp_path / "benchmarks" / "point-umaze" / sub / variant / f"seed{seed}", "n_step=16" in variant)
     fig = maze_defaults(data=tmp_path)
-    assert len(fig.axes) == 2 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
+    assert len(fig.axes) == 3 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
+    assert [len(ax.get_lines()) for ax in fig.axes] == [2, 2, 2]  # each panel: its stage's two critics only
+    assert max(fig.axes[1].get_lines()[0].get_ydata()) == 0 and fig.axes[2].get_lines()[0].get_ydata()[-1] == 1
     with pytest.raises(FileNotFoundError, match="no runs under"):
         maze_defaults(data=tmp_path / "empty")
 
@@ -177,13 +179,13 @@ def test_maze_defaults_figure_is_drawn_from_data(tmp_path):
 def test_maze_n_step_figure_has_a_panel_per_maze_and_a_curve_per_setting(tmp_path):
     from esm_lite.figures import maze_n_step
     for task in ("point-umaze", "point-smaze"):
-        for variant in ("uvfa-her", "uvfa-her_n_step=16", "uvfa-her_n_step=4"):
+        for variant in ("uvfa-her_n_step=1", "uvfa-her_n_step=16", "uvfa-her_n_step=4"):
             for seed in range(2):
                 write_step_run(tmp_path / "benchmarks" / task / variant / f"seed{seed}", "n_step=16" in variant)
     fig = maze_n_step(data=tmp_path, tasks=("point-umaze", "point-smaze"))
     assert len(fig.axes) == 2 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
     lines = fig.axes[0].get_lines()
-    assert len(lines) == 2  # the defaults and n_step 16; other settings are left out
+    assert len(lines) == 2  # n_step 1 and 16; other settings are left out
     assert max(lines[0].get_ydata()) == 0 and lines[1].get_ydata()[-1] == 1
     with pytest.raises(FileNotFoundError, match="no runs under"):
         maze_n_step(data=tmp_path, tasks=("point-medium",))
