@@ -370,9 +370,9 @@ def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: in
                                     "see data/RESULTS.md for the commands")
         curves = {}
         for name, (steps, values, n) in curves_on_step_grid(folder / sub, "test_success", points=80).items():
-            if name in names:
+            if name in names:  # drawn as the bare method (the panel names the stage): UVFA solid, successor dashed
                 keep = steps <= budget
-                curves[name] = (steps[keep], values[:, keep], n)
+                curves[name.partition("_")[0]] = (steps[keep], values[:, keep], n)
         plot_median_band(ax, curves, "test success rate (desired goal)")
         ax.set_xlim(0, budget)
         ax.set_title(f"{title}\n{task}: median, 25-75th pct; to {budget:,} env steps", fontsize=9)
