@@ -87,7 +87,7 @@ def update_ms(task: str, critic: str, repeats: int = 30) -> float:
     for _ in range(4):
         obs = rng.normal(size=(T + 1, space["observation"].shape[0]))
         buffer.store_episode(obs, obs[:, :2], rng.uniform(-1, 1, (T, agent.act_dim)), obs[-1, :2], obs[-1, :2], False)
-    batches = lambda: [buffer.sample(config.batch_size, rng, config.relabel_prob, t)  # noqa: E731
+    batches = lambda: [buffer.sample(config.batch_size, rng, config.relabel_prob, t, n_step=config.n_step)  # noqa: E731
                        for _ in range(agent.batches_per_update)]
     agent.update(*batches())
     start = time.perf_counter()

@@ -85,7 +85,9 @@ def update_cost(config: TrainConfig, env, n: int = 200) -> float:
         return {"obs": rng.normal(size=(B, od)), "next_obs": rng.normal(size=(B, od)),
                 "next2_obs": rng.normal(size=(B, od)), "goal": rng.normal(size=(B, gd)),
                 "action": rng.uniform(-1, 1, (B, agent.act_dim)).astype(np.float32),
-                "reward": (rng.random(B) < 0.3).astype(np.float32)}
+                "reward": (rng.random(B) < 0.3).astype(np.float32),
+                **({"n_obs": rng.normal(size=(B, od)), "n_len": np.full(B, config.n_step),  # the n-step target's inputs
+                    "n_rewards": (rng.random((B, config.n_step)) < 0.05).astype(np.float32)} if config.n_step > 1 else {})}
 
     batches = [[batch() for _ in range(agent.batches_per_update)] for _ in range(n)]
     for b in batches[:10]:

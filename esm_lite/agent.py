@@ -285,6 +285,12 @@ class DDPG:
         successor critic the bootstrap is psi'(s_(t+m), a')^T phi'(s_(t+m), g) (the current-state
         reading; phi'(g) with ``phi_state`` goal): the same scalar target, so psi and phi each
         step on it as on Eq. (3)'s."""
+        if self.successor and self.settings.phi_state == "next":
+            raise ValueError("the n-step target with --phi-state next would need phi at s_(t+n+1): "
+                             "use --phi-state current or goal, or --n-step 1")
+        if "n_obs" not in batch:
+            raise ValueError(f"this agent's TD target is over n_step = {self.settings.n_step} steps: sample its "
+                             "minibatches with buffer.sample(..., n_step=config.n_step)")
         with torch.no_grad():
             o_n, g = self.inputs(batch["n_obs"], batch["goal"])
             q_next = self.target_q(o_n, g, o_n)

@@ -114,8 +114,8 @@ class TrainConfig:
                              "bounded by --grad-clip already: drop --clip-uvfa, or use --critic uvfa")
         if self.n_step > 1 and self.critic == "successor" and self.phi_state == "next":
             raise ValueError("--n-step > 1 with --phi-state next would need phi at the state after s_(t+n), "
-                             "which no stored transition has (the maze defaults set --n-step 16): use --phi-state "
-                             "current or goal, or --n-step 1")
+                             "which the n-step minibatch does not carry (the maze defaults set --n-step 16): use "
+                             "--phi-state current or goal, or --n-step 1")
         if self.successor_batches != 2 and self.critic != "successor":
             raise ValueError("--successor-batches sets the successor critic's minibatches per update; the UVFA "
                              "critic takes one: drop it, or use --critic successor")

@@ -101,6 +101,16 @@ class Run:
         """True when the run ended normally with at least ``steps`` env steps."""
         return self.record().get("status") == "finished" and self.steps_done() >= steps
 
+    def stored_settings(self) -> dict:
+        """The settings in config.json, with every setting added since the run was made at its
+        dataclass default (what the code did before the setting existed; not the task's default of now)."""
+        stored = json.loads(self.config_path.read_text())["settings"]
+        return {**{f.name: f.default for f in fields(TrainConfig)}, **stored}
+
+    def stored_config(self) -> TrainConfig:
+        """The run's TrainConfig, from ``stored_settings``."""
+        return TrainConfig.for_task(**self.stored_settings())
+
     def check_can_start(self, config: TrainConfig, resume: bool) -> None:
         """Refuse, before any work, a run folder that would be overwritten or mixed."""
         if self.exists() and not resume:
@@ -109,10 +119,9 @@ class Run:
         if resume and not self.exists():
             raise ValueError(f"--resume: no run in {self.dir} (no config.json); drop --resume to start one")
         if resume:
-            stored = json.loads(self.config_path.read_text())["settings"]
-            defaults = {f.name: f.default for f in fields(TrainConfig)}  # settings added since
-            differ = [f"{k}: {stored.get(k, defaults[k])!r} -> {v!r}" for k, v in config.to_dict().items()
-                      if k not in RESUMABLE_CHANGES and stored.get(k, defaults[k]) != v]
+            stored = self.stored_settings()
+            differ = [f"{k}: {stored[k]!r} -> {v!r}" for k, v in config.to_dict().items()
+                      if k not in RESUMABLE_CHANGES and stored[k] != v]
             if differ:
                 raise ValueError(f"the run in {self.dir} was made with other settings ({'; '.join(differ)}); "
                                  "only --steps may change on resume (and the evaluation schedule: --eval-every, --cycles-per-epoch): "

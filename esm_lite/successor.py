@@ -35,7 +35,9 @@ def successor_q(critic, obs, goal, action, phi_obs) -> torch.Tensor:
 
 def bootstrap_target(agent, batch: dict, phi_state: str) -> torch.Tensor:
     """Eq. (3)'s target y = r + gamma (1 - r) psi'(s', a')^T phi'(x, g), a' = pi'(s', g), clipped
-    to [0, 1]; x = s' for the current-state reading, x = s'' (stored) for the next-state one."""
+    to [0, 1]; x = s' for the current-state reading, x = s'' (stored) for the next-state one. One step
+    and one critic: it matches ``DDPG.td_target`` of agents with ``n_step`` 1 and no ``twin_q`` (the
+    fetch-reach agents of notebook 02), not the maze defaults (16 steps, two critics)."""
     if phi_state not in ("current", "next"):
         raise ValueError(f"phi_state must be 'current' or 'next', got {phi_state!r}")
     x_key = "next_obs" if phi_state == "current" else "next2_obs"
@@ -59,7 +61,7 @@ def load_run_counters(run_dir: str | Path):
     state = run.load_checkpoint()
     if state is None:
         raise ValueError(f"no checkpoint.pt in {run.dir}: train the run first (checkpoints are not committed)")
-    config = TrainConfig.for_task(**json.loads(run.config_path.read_text())["settings"])
+    config = run.stored_config()
     env = get_task(config.task).make_env()
     agent = make_agent(config, env)
     agent.load_state_dict(state["agent"])

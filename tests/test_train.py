@@ -337,14 +337,30 @@ def test_device_auto_is_the_cpu_here_and_cuda_is_refused_without_a_gpu(tmp_path)
         assert rows_without_wall_clock(a.progress_path) == rows_without_wall_clock(b.progress_path)
 
 
-def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):
+def benchmark_module(name: str):
+    """benchmarks/NAME.py, imported (the scripts are not a package)."""
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "foundation.py"
-    spec = importlib.util.spec_from_file_location("foundation_benchmark", path)
-    foundation = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(foundation)
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"{name}_benchmark", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("critic", ["uvfa", "successor"])
+def test_update_cost_benchmarks_run_on_the_maze_defaults(critic):
+    from esm_lite.tasks import get_task
+
+    config = tiny_config("point-smaze", critic=critic)  # the maze defaults: a 16-step TD target
+    assert config.n_step == 16
+    assert benchmark_module("foundation").update_cost(config, get_task("point-smaze").make_env(), n=3) > 0
+    assert benchmark_module("fig2").update_ms("point-smaze", critic, repeats=2) > 0
+
+
+def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):
+    foundation = benchmark_module("foundation")
     run = train(tiny_config("point-umaze", steps=600), tmp_path / "run", progress_bar=False)
     foundation.where_test([run.dir])
     head, cells = capsys.readouterr().out.strip().splitlines()
@@ -354,15 +370,17 @@ def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):
     assert len(ends) == 10 and all(0 <= int(e.split(":")[1]) <= 6 for e in ends)
 
 
-@pytest.mark.parametrize("critic,terminal,phi_state", [("uvfa", 1, "current"), ("uvfa", 0, "current"),
-                                                      ("successor", 1, "current"), ("successor", 1, "goal")])
-def test_n_step_target_sums_the_rewards_then_bootstraps(critic, terminal, phi_state):
+@pytest.mark.parametrize("critic,terminal,phi_state,twin_q", [
+    ("uvfa", 1, "current", 0), ("uvfa", 0, "current", 0), ("uvfa", 1, "current", 1),
+    ("successor", 1, "current", 0), ("successor", 1, "goal", 0), ("successor", 1, "current", 1)])
+def test_n_step_target_sums_the_rewards_then_bootstraps(critic, terminal, phi_state, twin_q):
     import torch
 
     from esm_lite.tasks import get_task
     from esm_lite.train import make_agent
 
-    gamma, settings = 0.9, dict(critic=critic, terminal_on_success=terminal, gamma=0.9, phi_state=phi_state)
+    gamma = 0.9
+    settings = dict(critic=critic, terminal_on_success=terminal, gamma=gamma, phi_state=phi_state, twin_q=twin_q)
     one = make_agent(tiny_config(**settings), get_task("fetch-reach").make_env())
     agent = make_agent(tiny_config(**settings, n_step=3), get_task("fetch-reach").make_env())
     agent.load_state_dict(one.state_dict())
@@ -373,7 +391,11 @@ def test_n_step_target_sums_the_rewards_then_bootstraps(critic, terminal, phi_st
     batch = {"obs": obs, "goal": goal, "n_obs": nxt, "n_rewards": rewards, "n_len": n_len}
     with torch.no_grad():
         o_n, g = agent.inputs(nxt, goal)  # the successor critic's phi' sees the state n steps on
-        q = agent.critic_target(o_n, g, agent.actor_target(o_n, g), o_n).numpy()
+        a_n = agent.actor_target(o_n, g)
+        q = agent.critic_target(o_n, g, a_n, o_n)
+        if twin_q:  # the smaller of the two target critics
+            q = torch.minimum(q, agent.critic2_target(o_n, g, a_n, o_n))
+        q = q.numpy()
     expected = []
     for r, m, qn in zip(rewards, n_len, q):
         y, alive = 0.0, 1.0
@@ -395,3 +417,20 @@ def test_n_step_runs_train_and_the_next_state_reading_refuses_them(tmp_path, cri
     assert len(read_progress(run.progress_path)) >= 1
     with pytest.raises(ValueError, match="--n-step.*--phi-state"):
         tiny_config("point-umaze", critic="successor", phi_state="next", n_step=2).validate()
+    from esm_lite.tasks import get_task
+    from esm_lite.train import make_agent
+
+    agent = make_agent(tiny_config("point-umaze", critic=critic), get_task("point-umaze").make_env())
+    one_step = {"obs": np.zeros((2, 4)), "next_obs": np.zeros((2, 4)), "goal": np.zeros((2, 2)), "reward": np.zeros(2)}
+    with pytest.raises(ValueError, match="n_step=config.n_step"):  # the maze default is 16 steps
+        agent.td_target(one_step)
+
+
+def test_a_stored_run_reads_settings_added_since_as_they_were(tmp_path):
+    run = train(tiny_config("point-umaze", steps=300, n_step=1), tmp_path / "run", progress_bar=False)
+    record = json.loads(run.config_path.read_text())
+    del record["settings"]["n_step"]  # a run stored before --n-step existed
+    run.config_path.write_text(json.dumps(record))
+    assert TrainConfig.for_task("point-umaze").n_step == 16 and run.stored_config().n_step == 1
+    from esm_lite.successor import load_run
+    assert load_run(run.dir)[0].n_step == 1
