@@ -203,16 +203,23 @@ class DDPG:
         """``x`` as a float32 tensor on the agent's device."""
         return torch.as_tensor(x, dtype=torch.float32, device=self.device)
 
-    def act(self, obs, goal, rng: np.random.Generator | None = None, actor: nn.Module | None = None) -> np.ndarray:
+    def act(self, obs, goal, rng: np.random.Generator | None = None, actor: nn.Module | None = None,
+            noise: np.ndarray | None = None) -> np.ndarray:
         """pi(s, g) for a batch (of ``actor``, default the agent's own); with ``rng``, the
         exploration of Table II: Gaussian noise, and with probability ``random_eps`` a
-        uniformly random action instead."""
+        uniformly random action instead. ``noise``: this step's standard-normal draws, one per
+        action entry (a row of ``exploration_noise``, coloured along the episode); default
+        fresh white draws from ``rng``."""
         with torch.no_grad():
             action = (actor or self.actor)(*self.inputs(obs, goal)).cpu().numpy()
         if rng is None:
             return action
         s, m = self.settings, self.max_action
-        action = np.clip(action + s.noise_eps * m * rng.standard_normal(action.shape), -m, m)
+        if noise is None:
+            noise = rng.standard_normal(action.shape)
+        elif noise.shape != action.shape:
+            raise ValueError(f"noise has shape {noise.shape}, the actions {action.shape}: one draw per action entry")
+        action = np.clip(action + s.noise_eps * m * noise, -m, m)
         random_action = rng.uniform(-m, m, size=action.shape)
         use_random = rng.random(action.shape[0]) < s.random_eps
         return np.where(use_random[:, None], random_action, action).astype(np.float32)

@@ -20,6 +20,7 @@ import time
 from dataclasses import fields
 from functools import partial
 
+import colorednoise
 import gymnasium as gym
 import numpy as np
 import torch
@@ -117,13 +118,27 @@ def rollout(pool: EnvPool, task: Task, agent: DDPG, seeds, choose_goals, rng=Non
     its goal is reached. Success is the goal being reached at the last step. ``act``
     replaces ``agent.act`` (e.g. ``random_actions`` during ``--random-steps``).
     """
-    return InProgress(rollout_steps(pool, task, act or agent.act, seeds, choose_goals, rng)).finish()
+    return InProgress(rollout_steps(pool, task, act or agent.act, seeds, choose_goals, rng,
+                                    agent.settings.noise_beta)).finish()
 
 
 def random_actions(act_dim: int, max_action: float):
     """An ``act`` of uniformly random actions in [-max_action, max_action]^act_dim (the first
     ``--random-steps`` env steps of a run)."""
-    return lambda obs, goals, rng: rng.uniform(-max_action, max_action, (len(obs), act_dim)).astype(np.float32)
+    return lambda obs, goals, rng, noise=None: rng.uniform(-max_action, max_action, (len(obs), act_dim)).astype(np.float32)
+
+
+def exploration_noise(beta: float, episodes: int, steps: int, act_dim: int, rng: np.random.Generator) -> np.ndarray:
+    """Standard-normal exploration noise of shape (steps, episodes, act_dim), coloured along the
+    steps: its power spectrum falls as 1/f^beta (Eberhard et al., "Pink noise is all you need",
+    ICLR 2023; drawn by the ``colorednoise`` package). beta 0 is white noise, independent per
+    step (Table II's); 1 pink; 2 red, whose steps add up to a random walk, so that a policy
+    that barely moves still wanders far from its start. Each entry has unit variance along the
+    episode; ``DDPG.act`` scales it by noise_eps."""
+    if beta < 0:
+        raise ValueError(f"noise beta {beta} < 0: use 0 (white), 1 (pink) or 2 (red)")
+    noise = colorednoise.powerlaw_psd_gaussian(beta, (episodes, act_dim, steps), random_state=rng)
+    return np.ascontiguousarray(noise.transpose(2, 0, 1))
 
 
 class InProgress:
@@ -150,12 +165,13 @@ class InProgress:
         return self.episodes
 
 
-def rollout_steps(pool: EnvPool, task: Task, act, seeds, choose_goals, rng=None):
+def rollout_steps(pool: EnvPool, task: Task, act, seeds, choose_goals, rng=None, noise_beta: float = 0.0):
     """``rollout`` as a generator that yields once per env step, while the environments
     step (in their subprocesses), so that the caller can run updates meanwhile; it returns
     the episodes. ``act(obs, goals, rng)`` chooses the actions (``DDPG.act``, or a
-    ``policy_snapshot`` that updates in between do not change). The goals are chosen at the
-    first ``next``."""
+    ``policy_snapshot`` that updates in between do not change); with ``rng`` and
+    ``noise_beta`` > 0 it gets ``noise=`` each step's row of an ``exploration_noise`` drawn
+    for the whole episode. The goals are chosen at the first ``next``."""
     first = pool.reset(seeds)
     desired = first["desired_goal"].astype(np.float32)
     goals = choose_goals(desired, first["observation"].astype(np.float32))
@@ -166,8 +182,9 @@ def rollout_steps(pool: EnvPool, task: Task, act, seeds, choose_goals, rng=None)
     obs[:, 0], ag[:, 0] = first["observation"], first["achieved_goal"]
     length = np.full(E, T)
     active = np.ones(E, bool)
+    coloured = exploration_noise(noise_beta, E, T, actions.shape[2], rng) if rng is not None and noise_beta > 0 else None
     for t in range(T):
-        actions[:, t] = act(obs[:, t], goals, rng)
+        actions[:, t] = act(obs[:, t], goals, rng) if coloured is None else act(obs[:, t], goals, rng, noise=coloured[t])
         pool.step_async(actions[:, t], active)
         yield
         o, terminated, truncated = pool.step_wait()
@@ -356,7 +373,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
                     # (goals chosen and the first step started here, before any update)
                     act = explore if counters["env_steps"] < config.random_steps else agent.policy_snapshot()
-                    pending = InProgress(rollout_steps(pool, task, act, seeds, choose, rng))
+                    pending = InProgress(rollout_steps(pool, task, act, seeds, choose, rng, config.noise_beta))
                 for _ in range(n_updates):
                     batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task, config.relabel_other,
                                              config.moved_weight, config.n_step)

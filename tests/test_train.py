@@ -434,3 +434,44 @@ def test_a_stored_run_reads_settings_added_since_as_they_were(tmp_path):
     assert TrainConfig.for_task("point-umaze").n_step == 16 and run.stored_config().n_step == 1
     from esm_lite.successor import load_run
     assert load_run(run.dir)[0].n_step == 1
+
+
+def test_exploration_noise_is_coloured_along_the_episode_and_seeded():
+    from esm_lite.train import exploration_noise
+
+    lag_one = {}
+    for beta in (0.0, 1.0, 2.0):
+        noise = exploration_noise(beta, 64, 400, 2, np.random.default_rng(0))
+        assert noise.shape == (400, 64, 2)
+        assert np.allclose(noise.std(axis=0).mean(), 1.0, atol=0.1)  # unit variance along each episode
+        lag_one[beta] = np.mean([np.corrcoef(noise[:-1, e, 0], noise[1:, e, 0])[0, 1] for e in range(64)])
+    assert abs(lag_one[0.0]) < 0.05 < lag_one[1.0] < lag_one[2.0]  # white: independent steps; red: nearly a walk
+    same = exploration_noise(1.0, 3, 50, 2, np.random.default_rng(7))
+    assert np.array_equal(same, exploration_noise(1.0, 3, 50, 2, np.random.default_rng(7)))
+    with pytest.raises(ValueError, match="white"):
+        exploration_noise(-1.0, 3, 50, 2, np.random.default_rng(7))
+    with pytest.raises(ValueError, match="--noise-beta must be >= 0"):
+        TrainConfig(noise_beta=-0.5).validate()
+
+
+def test_act_adds_the_given_noise_draws_scaled_by_noise_eps():
+    config = tiny_config(noise_eps=0.1, random_eps=0.0)
+    agent = DDPG(obs_dim=3, goal_dim=2, act_dim=2, settings=config, max_action=1.0)
+    obs, goal = np.zeros((4, 3), np.float32), np.zeros((4, 2), np.float32)
+    noise = np.full((4, 2), 2.0)
+    acted = agent.act(obs, goal, np.random.default_rng(0), noise=noise)
+    assert np.allclose(acted, np.clip(agent.act(obs, goal) + 0.2, -1, 1), atol=1e-6)
+    with pytest.raises(ValueError, match="one draw per action entry"):
+        agent.act(obs, goal, np.random.default_rng(0), noise=np.zeros((4, 3)))
+
+
+@pytest.mark.parametrize("overlap", [0, 1])
+def test_coloured_noise_runs_are_reproducible_and_differ_from_white(tmp_path, overlap):
+    config = tiny_config("point-umaze", steps=1200, noise_beta=1.0, num_envs=2, overlap=overlap)
+    a = train(config, tmp_path / "a", progress_bar=False)
+    b = train(config, tmp_path / "b", progress_bar=False)
+    white = train(tiny_config("point-umaze", steps=1200, num_envs=2, overlap=overlap), tmp_path / "w",
+                  progress_bar=False)
+    assert (a.dir / "rollouts.csv").read_text() == (b.dir / "rollouts.csv").read_text()
+    assert rows_without_wall_clock(a.progress_path) == rows_without_wall_clock(b.progress_path)
+    assert rows_without_wall_clock(a.progress_path) != rows_without_wall_clock(white.progress_path)
