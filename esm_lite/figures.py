@@ -382,35 +382,49 @@ def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: in
     return fig
 
 
-MAZE_N_STEP = ("uvfa-her_n_step=1", "uvfa-her_n_step=16")  # Eq. (3)'s 1-step target, and 16 steps (the default now)
+MAZE_N_STEP = {  # folder under data/benchmarks/TASK/ -> what its label adds
+    "uvfa-her_n_step=1": "", "uvfa-her_n_step=16": "",  # Eq. (3)'s 1-step target, and 16 steps (a default since round 12)
+}
+MAZE_NOISE = {  # the 16-step runs with Table II's white noise, and with pink noise (round 13)
+    "uvfa-her_n_step=16": ": white noise", "uvfa-her_noise_beta=1.0": ": pink noise",
+    "successor-her_n_step=16": ": white noise", "successor-her_noise_beta=1.0": ": pink noise",
+}
+MAZE_TASKS = ("point-umaze", "point-medium", "point-smaze")
 
 
-def maze_n_step(data: str | Path = DATA, tasks=("point-umaze", "point-medium", "point-smaze"), budget: int = 40_000):
-    """HER on the UVFA critic with the 1-step TD target against the 16-step one (the maze default since
-    round 12), one panel per maze (``data/benchmarks/TASK/{uvfa-her_n_step=1,uvfa-her_n_step=16}/seedK/``,
-    seeds never tuned on), test success up to ``budget`` env steps."""
+def maze_settings(data: str | Path = DATA, names: dict = MAZE_N_STEP, tasks=MAZE_TASKS, budget: int = 40_000,
+                  title: str = "n-step TD targets on the mazes: HER, UVFA, the maze defaults otherwise"):
+    """HER runs of a few settings, one panel per maze: test success up to ``budget`` env steps of
+    each folder of ``names`` that ``data/benchmarks/TASK/`` holds (seeds never tuned on); a
+    name's value is added to its label. ``maze-n-step``: the 1-step against the 16-step TD
+    target; ``maze-noise``: white against pink exploration noise."""
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 4.4), sharey=True)
     for ax, task in zip(np.atleast_1d(axes), tasks):
         folder = Path(data) / "benchmarks" / task
-        curves, missing = {}, FileNotFoundError(f"no runs under {folder}/{{{','.join(MAZE_N_STEP)}}}/; "
+        curves, missing = {}, FileNotFoundError(f"no runs under {folder}/{{{','.join(names)}}}/; "
                                                  "see data/RESULTS.md for the commands")
         try:
             grid = curves_on_step_grid(folder, "test_success", points=80)
         except FileNotFoundError:
             raise missing from None
-        for name, (steps, values, n) in grid.items():
-            if name in MAZE_N_STEP:
+        for name in names:
+            if name in grid:
+                steps, values, n = grid[name]
                 keep = steps <= budget
                 curves[name] = (steps[keep], values[:, keep], n)
         if not curves:
             raise missing
-        plot_median_band(ax, dict(sorted(curves.items())), "test success rate (desired goal)")
+        plot_median_band(ax, curves, "test success rate (desired goal)", notes=names)
         ax.set_xlim(0, budget)
         ax.set_title(f"{task}: median, 25-75th pct; to {budget:,} env steps", fontsize=9)
-    fig.suptitle("n-step TD targets on the mazes: HER, UVFA, the maze defaults otherwise (0.5 updates per env step, "
-                 "batch 256, 3x64), seeds never tuned on", fontsize=10)
+    fig.suptitle(f"{title} (0.5 updates per env step, batch 256, 3x64), seeds never tuned on", fontsize=10)
     fig.tight_layout()
     return fig
+
+
+maze_n_step = partial(maze_settings, names=MAZE_N_STEP)
+maze_noise = partial(maze_settings, names=MAZE_NOISE,
+                     title="Exploration noise on the mazes: white (Table II) against pink (--noise-beta 1), 16-step TD target")
 
 
 PUSH_SCREENS = (  # (method, label, run folder under data/): the fetch-push screens on tuning seeds
@@ -480,7 +494,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
-           "push-levers": push_levers, "maze-n-step": maze_n_step}
+           "push-levers": push_levers, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
 
 
 def save(fig, path: str | Path) -> Path:

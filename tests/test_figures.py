@@ -272,3 +272,14 @@ def test_push_levers_reads_the_screens_and_the_defaults_it_names(tmp_path):
     assert abs(left.get_lines()[0].get_ydata()[-1] - 0.5) < 1e-9 and "30,000" in left.get_title()
     with pytest.raises(FileNotFoundError, match="PUSH_SCREENS"):
         push_levers(data=tmp_path / "none")
+
+
+def test_maze_noise_figure_labels_white_and_pink_noise_per_critic(tmp_path):
+    from esm_lite.figures import maze_noise
+    for variant in ("uvfa-her_n_step=16", "uvfa-her_noise_beta=1.0", "successor-her_noise_beta=1.0", "uvfa-her_n_step=1"):
+        for seed in range(2):
+            write_step_run(tmp_path / "benchmarks" / "point-umaze" / variant / f"seed{seed}", "noise" in variant)
+    fig = maze_noise(data=tmp_path, tasks=("point-umaze",))
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert len(labels) == 3 and sum("pink noise" in label for label in labels) == 2  # the 1-step runs are left out
+    assert any("white noise" in label for label in labels)
