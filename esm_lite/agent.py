@@ -45,6 +45,7 @@ from __future__ import annotations
 import copy
 from functools import partial
 
+import colorednoise
 import numpy as np
 import torch
 from torch import nn
@@ -139,6 +140,37 @@ def resolve_device(device: str) -> str:
     return device
 
 
+def explore(action: np.ndarray, rng: np.random.Generator, noise_eps: float, random_eps: float,
+            max_action: float = 1.0, noise: np.ndarray | None = None) -> np.ndarray:
+    """Table II's exploration around a batch of policy actions (n, act_dim): Gaussian noise of std
+    ``noise_eps`` (a fraction of the action range), clipped to it, and with probability
+    ``random_eps`` a uniformly random action instead. ``noise``: this step's standard-normal
+    draws, one per action entry (a row of ``exploration_noise``, coloured along the episode);
+    default fresh white draws from ``rng``."""
+    m = max_action
+    if noise is None:
+        noise = rng.standard_normal(action.shape)
+    elif noise.shape != action.shape:
+        raise ValueError(f"noise has shape {noise.shape}, the actions {action.shape}: one draw per action entry")
+    action = np.clip(action + noise_eps * m * noise, -m, m)
+    random_action = rng.uniform(-m, m, size=action.shape)
+    use_random = rng.random(action.shape[0]) < random_eps
+    return np.where(use_random[:, None], random_action, action).astype(np.float32)
+
+
+def exploration_noise(beta: float, episodes: int, steps: int, act_dim: int, rng: np.random.Generator) -> np.ndarray:
+    """Standard-normal exploration noise of shape (steps, episodes, act_dim), coloured along the
+    steps: its power spectrum falls as 1/f^beta (Eberhard et al., "Pink noise is all you need",
+    ICLR 2023; drawn by the ``colorednoise`` package). beta 0 is white noise, independent per
+    step (Table II's); 1 pink; 2 red, whose steps add up to a random walk, so that a policy
+    that barely moves still wanders far from its start. Each entry has unit variance along the
+    episode; ``DDPG.act`` scales it by noise_eps."""
+    if beta < 0:
+        raise ValueError(f"noise beta {beta} < 0: use 0 (white), 1 (pink) or 2 (red)")
+    noise = colorednoise.powerlaw_psd_gaussian(beta, (episodes, act_dim, steps), random_state=rng)
+    return np.ascontiguousarray(noise.transpose(2, 0, 1))
+
+
 class DDPG:
     """Actor, critic, their targets, optimisers and the observation/goal normalisers."""
 
@@ -214,15 +246,7 @@ class DDPG:
             action = (actor or self.actor)(*self.inputs(obs, goal)).cpu().numpy()
         if rng is None:
             return action
-        s, m = self.settings, self.max_action
-        if noise is None:
-            noise = rng.standard_normal(action.shape)
-        elif noise.shape != action.shape:
-            raise ValueError(f"noise has shape {noise.shape}, the actions {action.shape}: one draw per action entry")
-        action = np.clip(action + s.noise_eps * m * noise, -m, m)
-        random_action = rng.uniform(-m, m, size=action.shape)
-        use_random = rng.random(action.shape[0]) < s.random_eps
-        return np.where(use_random[:, None], random_action, action).astype(np.float32)
+        return explore(action, rng, self.settings.noise_eps, self.settings.random_eps, self.max_action, noise)
 
     def policy_snapshot(self):
         """``act`` with a copy of the actor as it is now, for rollouts that step while updates

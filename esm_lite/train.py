@@ -20,13 +20,12 @@ import time
 from dataclasses import fields
 from functools import partial
 
-import colorednoise
 import gymnasium as gym
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .agent import DDPG, psi_spread
+from .agent import DDPG, exploration_noise, explore, psi_spread
 from .buffer import EpisodeBuffer, goal_moved
 from .config import TrainConfig
 from .goals import make_selector
@@ -126,19 +125,6 @@ def random_actions(act_dim: int, max_action: float):
     """An ``act`` of uniformly random actions in [-max_action, max_action]^act_dim (the first
     ``--random-steps`` env steps of a run)."""
     return lambda obs, goals, rng, noise=None: rng.uniform(-max_action, max_action, (len(obs), act_dim)).astype(np.float32)
-
-
-def exploration_noise(beta: float, episodes: int, steps: int, act_dim: int, rng: np.random.Generator) -> np.ndarray:
-    """Standard-normal exploration noise of shape (steps, episodes, act_dim), coloured along the
-    steps: its power spectrum falls as 1/f^beta (Eberhard et al., "Pink noise is all you need",
-    ICLR 2023; drawn by the ``colorednoise`` package). beta 0 is white noise, independent per
-    step (Table II's); 1 pink; 2 red, whose steps add up to a random walk, so that a policy
-    that barely moves still wanders far from its start. Each entry has unit variance along the
-    episode; ``DDPG.act`` scales it by noise_eps."""
-    if beta < 0:
-        raise ValueError(f"noise beta {beta} < 0: use 0 (white), 1 (pink) or 2 (red)")
-    noise = colorednoise.powerlaw_psd_gaussian(beta, (episodes, act_dim, steps), random_state=rng)
-    return np.ascontiguousarray(noise.transpose(2, 0, 1))
 
 
 class InProgress:
@@ -247,6 +233,30 @@ def evaluate(test_pool: EnvPool, task: Task, agent: DDPG, seed: int) -> float:
     return float(rollout(test_pool, task, agent, seeds, lambda desired, first_obs: desired)["success"].mean())
 
 
+def exploration_reach(task_name: str, noise_beta: float = 0.0, episodes: int = 10, seed: int = 0,
+                      noise_eps: float = 0.2, random_eps: float = 0.3) -> np.ndarray:
+    """(episodes,) the farthest distance (in goal units: metres on the mazes) that the achieved
+    goal gets from where it started, in rollouts of a policy that outputs 0 under Table II's
+    exploration (``explore``) with noise of colour ``noise_beta`` (``exploration_noise``): how
+    far exploration alone carries a policy that has not learnt to move, as the failed maze
+    runs' policies (mean |a| about 0.02) have not."""
+    task = get_task(task_name)
+    pool = EnvPool(task, episodes)
+    try:
+        rng = np.random.default_rng(seed)
+        seeds = [reset_seed(seed, TRAIN_STREAM, i) for i in range(episodes)]
+        m, A = float(pool.action_space.high[0]), pool.action_space.shape[0]
+        act = lambda obs, goals, rng, noise=None: explore(  # noqa: E731  (the policy's action is 0)
+            np.zeros((len(obs), A), np.float32), rng, noise_eps, random_eps, m, noise)
+        ran = InProgress(rollout_steps(pool, task, act, seeds, lambda desired, first_obs: desired, rng,
+                                       noise_beta)).finish()
+    finally:
+        pool.close()
+    distance = np.linalg.norm(ran["ag"] - ran["ag"][:, :1], axis=-1)  # (episodes, T + 1) from the start
+    stepped = np.arange(distance.shape[1])[None, :] <= ran["length"][:, None]
+    return np.where(stepped, distance, 0.0).max(axis=1)
+
+
 def final_test(task: Task, agent: DDPG, seed: int, episodes: int = 100, pool_size: int = 10) -> np.ndarray:
     """(episodes,) bool: success of the deterministic policy on the desired goals of ``episodes``
     resets from stream FINAL_STREAM, which neither training nor its evaluations use (on Fetch each
@@ -302,7 +312,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
 def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, resume, progress_bar) -> Run:
     """The body of ``train``, with its environment pools made (and closed by ``train``)."""
     agent = make_agent(config, pool.probe)
-    explore = random_actions(agent.act_dim, agent.max_action)  # the first --random-steps env steps
+    random_act = random_actions(agent.act_dim, agent.max_action)  # the first --random-steps env steps
     selector = make_selector(config.goals, config)
     T = pool.max_episode_steps
     space = pool.observation_space
@@ -346,7 +356,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                         episodes, pending = pending.finish(), None
                     else:
                         seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
-                        act = explore if counters["env_steps"] < config.random_steps else None
+                        act = random_act if counters["env_steps"] < config.random_steps else None
                         episodes = rollout(pool, task, agent, seeds, choose, rng, act)
                     for i, L in enumerate(episodes["length"]):
                         buffer.store_episode(episodes["obs"][i, : L + 1], episodes["ag"][i, : L + 1],
@@ -372,7 +382,7 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                 if config.overlap:  # the next cycle's rollouts step while these updates run, with the actor as it is now
                     seeds = [reset_seed(config.seed, TRAIN_STREAM, counters["episodes"] + i) for i in range(pool.size)]
                     # (goals chosen and the first step started here, before any update)
-                    act = explore if counters["env_steps"] < config.random_steps else agent.policy_snapshot()
+                    act = random_act if counters["env_steps"] < config.random_steps else agent.policy_snapshot()
                     pending = InProgress(rollout_steps(pool, task, act, seeds, choose, rng, config.noise_beta))
                 for _ in range(n_updates):
                     batches = [buffer.sample(config.batch_size, rng, config.relabel_prob, task, config.relabel_other,
