@@ -30,7 +30,7 @@ from .buffer import EpisodeBuffer, goal_moved
 from .config import TrainConfig
 from .goals import make_selector
 from .runs import COLUMNS, Run, git_commit, invocation, machine_info, read_progress  # noqa: F401 (re-exported)
-from .tasks import MazeCoverage, Task, get_task, make_task_env
+from .tasks import TASKS, MazeCoverage, Task, get_task, make_task_env
 from .utils import set_seed
 
 TRAIN_STREAM, TEST_STREAM, FINAL_STREAM = 0, 1, 2  # seed streams of environment resets (FINAL: final_test)
@@ -235,12 +235,15 @@ def evaluate(test_pool: EnvPool, task: Task, agent: DDPG, seed: int) -> float:
 
 def exploration_reach(task_name: str, noise_beta: float = 0.0, episodes: int = 10, seed: int = 0,
                       noise_eps: float = 0.2, random_eps: float = 0.3) -> np.ndarray:
-    """(episodes,) the farthest distance (in goal units: metres on the mazes) that the achieved
-    goal gets from where it started, in rollouts of a policy that outputs 0 under Table II's
-    exploration (``explore``) with noise of colour ``noise_beta`` (``exploration_noise``): how
-    far exploration alone carries a policy that has not learnt to move, as the failed maze
-    runs' policies (mean |a| about 0.02) have not."""
+    """(episodes,) the farthest maze cell (its path distance from the start cell, as
+    ``MazeCoverage``'s ``farthest_cell``) that the achieved goal enters in each of ``episodes``
+    rollouts of a policy that outputs 0 under Table II's exploration (``explore``) with noise of
+    colour ``noise_beta`` (``exploration_noise``): how far exploration alone carries a policy that
+    has not learnt to move, as the failed maze runs' policies (mean |a| about 0.02) have not."""
     task = get_task(task_name)
+    if "maze_map" not in task.env_kwargs:
+        raise ValueError(f"exploration_reach counts maze cells; {task_name} is not a maze: use one of "
+                         + ", ".join(n for n, t in TASKS.items() if "maze_map" in t.env_kwargs))
     pool = EnvPool(task, episodes)
     try:
         rng = np.random.default_rng(seed)
@@ -252,9 +255,9 @@ def exploration_reach(task_name: str, noise_beta: float = 0.0, episodes: int = 1
                                        noise_beta)).finish()
     finally:
         pool.close()
-    distance = np.linalg.norm(ran["ag"] - ran["ag"][:, :1], axis=-1)  # (episodes, T + 1) from the start
-    stepped = np.arange(distance.shape[1])[None, :] <= ran["length"][:, None]
-    return np.where(stepped, distance, 0.0).max(axis=1)
+    distance = MazeCoverage(task).distance  # path distance of each map cell from the start cell
+    cells = [task.maze_cells(ran["ag"][i, : L + 1]) for i, L in enumerate(ran["length"])]
+    return np.array([distance[c[:, 0], c[:, 1]].max() for c in cells])
 
 
 def final_test(task: Task, agent: DDPG, seed: int, episodes: int = 100, pool_size: int = 10) -> np.ndarray:

@@ -480,9 +480,11 @@ def test_coloured_noise_runs_are_reproducible_and_differ_from_white(tmp_path, ov
 def test_coloured_noise_carries_a_still_policy_farther_than_white():
     from esm_lite.train import exploration_reach
 
-    white = exploration_reach("point-umaze", 0.0, episodes=8, seed=3)
-    red = exploration_reach("point-umaze", 2.0, episodes=8, seed=3)
-    assert white.shape == (8,) and (white > 0).all()
-    assert np.median(red) > 1.5 * np.median(white)  # measured: 2.3 m against 0.7 m at seed 0
-    assert np.array_equal(white, exploration_reach("point-umaze", 0.0, episodes=8, seed=3))
+    white = exploration_reach("point-smaze", 0.0, episodes=8, seed=3)
+    red = exploration_reach("point-smaze", 2.0, episodes=8, seed=3)
+    assert white.shape == (8,) and white.dtype.kind == "i" and (white >= 0).all()
+    assert np.median(red) > np.median(white)
+    assert np.array_equal(white, exploration_reach("point-smaze", 0.0, episodes=8, seed=3))
     assert not exploration_reach("point-umaze", 0.0, episodes=2, noise_eps=0.0, random_eps=0.0).any()
+    with pytest.raises(ValueError, match="not a maze: use one of point-umaze"):
+        exploration_reach("fetch-reach")
