@@ -46,24 +46,26 @@ BASELINES = ("her", "achieved", "omega")
 
 
 def sweeps(task: str, steps: int, seeds, successor_baselines: bool, data: Path | None = None,
-           variants: bool = False) -> list[Sweep]:
+           variants: bool = False, settings: dict | None = None) -> list[Sweep]:
     """The runs as sweep declarations: the baselines on UVFA (``--grid goals=her,achieved,omega``),
     ESM on the successor critic, with ``variants`` this repository's esm-relative beside it,
-    and with ``successor_baselines`` the baselines on the successor critic too."""
-    out, seeds = str((data or DATA) / task), tuple(seeds)
+    and with ``successor_baselines`` the baselines on the successor critic too; ``settings``
+    (e.g. ``{"noise_beta": 1.0}``) are fixed for every run, and named in its folder."""
+    out, seeds, fixed = str((data or DATA) / task), tuple(seeds), dict(settings or {})
     esm = ["esm", "esm-relative"] if variants else ["esm"]
-    plan = [Sweep(out, dict(task=task, critic="uvfa", steps=steps), {"goals": list(BASELINES)}, seeds),
-            Sweep(out, dict(task=task, critic="successor", steps=steps), {"goals": esm}, seeds)]
+    plan = [Sweep(out, dict(task=task, critic="uvfa", steps=steps, **fixed), {"goals": list(BASELINES)}, seeds),
+            Sweep(out, dict(task=task, critic="successor", steps=steps, **fixed), {"goals": esm}, seeds)]
     if successor_baselines:
-        plan.append(Sweep(out, dict(task=task, critic="successor", steps=steps), {"goals": list(BASELINES)}, seeds))
+        plan.append(Sweep(out, dict(task=task, critic="successor", steps=steps, **fixed), {"goals": list(BASELINES)},
+                          seeds))
     return plan
 
 
 def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=None, workers=None,
-            variants: bool = False) -> None:
+            variants: bool = False, settings: dict | None = None) -> None:
     """Train every missing run and continue every incomplete one, seed-major (every method
     for seed 0, then seed 1, ...); ``methods`` restricts the plan to those folder names."""
-    declared = sweeps(task, steps, seeds, successor_baselines, variants=variants)
+    declared = sweeps(task, steps, seeds, successor_baselines, variants=variants, settings=settings)
     for s in declared:
         print(s.command(), flush=True)
     jobs = sorted((j for s in declared for j in s.jobs()), key=lambda j: j.config.seed)
@@ -281,6 +283,8 @@ def main(argv=None) -> int:
     parser.add_argument("--methods", nargs="+", default=None,
                         help="only these methods (folder names, e.g. her esm omega-successor)")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
+    parser.add_argument("--noise-beta", type=float, default=None,
+                        help="run with this --noise-beta (named in the folders; default: the task's)")
     parser.add_argument("--data", type=Path, default=DATA,
                         help="folder of TASK/METHOD/seedK runs to report on (default: data/fig2)")
     args = parser.parse_args(argv)
@@ -289,7 +293,7 @@ def main(argv=None) -> int:
         estimate(args.task, args.steps, args.seeds, args.successor_baselines)
     elif args.command == "run":
         run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers,
-                args.variants)
+                args.variants, None if args.noise_beta is None else {"noise_beta": args.noise_beta})
         report(args.task)
     elif args.command == "greedy":
         greedy()

@@ -488,3 +488,15 @@ def test_coloured_noise_carries_a_still_policy_farther_than_white():
     assert not exploration_reach("point-umaze", 0.0, episodes=2, noise_eps=0.0, random_eps=0.0).any()
     with pytest.raises(ValueError, match="not a maze: use one of point-umaze"):
         exploration_reach("fetch-reach")
+
+
+def test_fig2_benchmark_declares_fixed_settings_in_every_folder(tmp_path):
+    fig2 = benchmark_module("fig2")
+    plain = fig2.sweeps("point-smaze", 30_000, [0], False, data=tmp_path)
+    pink = fig2.sweeps("point-smaze", 30_000, [0], False, data=tmp_path, settings={"noise_beta": 1.0})
+    assert sorted(j.out.parent.name for s in plain for j in s.jobs()) == [
+        "successor-esm", "uvfa-achieved", "uvfa-her", "uvfa-omega"]
+    jobs = [j for s in pink for j in s.jobs()]
+    assert sorted(j.out.parent.name for j in jobs) == [
+        "successor-esm_noise_beta=1.0", "uvfa-achieved_noise_beta=1.0", "uvfa-her_noise_beta=1.0", "uvfa-omega_noise_beta=1.0"]
+    assert all(j.config.noise_beta == 1.0 for j in jobs) and "--noise-beta 1.0" in pink[0].command()
