@@ -15,7 +15,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .methods import method, style
+from .methods import CRITICS, method, style
 from .runs import read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -382,24 +382,25 @@ def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: in
     return fig
 
 
-MAZE_N_STEP = {  # folder under data/benchmarks/TASK/ -> what its label adds
-    "uvfa-her_n_step=1": "", "uvfa-her_n_step=16": "",  # Eq. (3)'s 1-step target, and 16 steps (a default since round 12)
+MAZE_N_STEP = {  # folder under data/benchmarks/TASK/ -> (curve name, text its label adds)
+    "uvfa-her_n_step=1": ("uvfa-her_n_step=1", ""),  # Eq. (3)'s 1-step target
+    "uvfa-her_n_step=16": ("uvfa-her_n_step=16", ""),  # 16 steps, a maze default since round 12
 }
-MAZE_NOISE = {  # the 16-step runs with Table II's white noise, and with pink noise (round 13)
-    "uvfa-her_n_step=16": ": white noise", "uvfa-her_noise_beta=1.0": ": pink noise",
-    "successor-her_n_step=16": ": white noise", "successor-her_noise_beta=1.0": ": pink noise",
+MAZE_NOISE = {  # the 16-step runs with Table II's white noise (solid), and with pink noise (round 13)
+    critic: {f"{critic}-her_n_step=16": (f"{critic}-her", ": white noise (Table II)"),
+             f"{critic}-her_noise_beta=1.0": (f"{critic}-her_pink noise", "")}
+    for critic in ("uvfa", "successor")
 }
 MAZE_TASKS = ("point-umaze", "point-medium", "point-smaze")
 
 
-def maze_settings(data: str | Path = DATA, names: dict = MAZE_N_STEP, tasks=MAZE_TASKS, budget: int = 40_000,
-                  title: str = "n-step TD targets on the mazes: HER, UVFA, the maze defaults otherwise"):
-    """HER runs of a few settings, one panel per maze: test success up to ``budget`` env steps of
-    each folder of ``names`` that ``data/benchmarks/TASK/`` holds (seeds never tuned on); a
-    name's value is added to its label. ``maze-n-step``: the 1-step against the 16-step TD
-    target; ``maze-noise``: white against pink exploration noise."""
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 4.4), sharey=True)
-    for ax, task in zip(np.atleast_1d(axes), tasks):
+def maze_settings(data: str | Path = DATA, panels=tuple((t, MAZE_N_STEP) for t in MAZE_TASKS), budget: int = 40_000,
+                  title: str = "HER on the mazes"):
+    """HER runs of a few settings, a panel per ``(task, names)`` of ``panels``: test success up to
+    ``budget`` env steps of each folder of ``names`` (folder -> (curve name, label text)) that
+    ``data/benchmarks/TASK/`` holds, seeds never tuned on."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4.4), sharey=True)
+    for ax, (task, names) in zip(np.atleast_1d(axes), panels):
         folder = Path(data) / "benchmarks" / task
         curves, missing = {}, FileNotFoundError(f"no runs under {folder}/{{{','.join(names)}}}/; "
                                                  "see data/RESULTS.md for the commands")
@@ -407,24 +408,39 @@ def maze_settings(data: str | Path = DATA, names: dict = MAZE_N_STEP, tasks=MAZE
             grid = curves_on_step_grid(folder, "test_success", points=80)
         except FileNotFoundError:
             raise missing from None
-        for name in names:
+        for name, (curve, _) in names.items():
             if name in grid:
                 steps, values, n = grid[name]
                 keep = steps <= budget
-                curves[name] = (steps[keep], values[:, keep], n)
+                curves[curve] = (steps[keep], values[:, keep], n)
         if not curves:
             raise missing
-        plot_median_band(ax, curves, "test success rate (desired goal)", notes=names)
+        plot_median_band(ax, curves, "test success rate (desired goal)", notes=dict(names.values()))
         ax.set_xlim(0, budget)
-        ax.set_title(f"{task}: median, 25-75th pct; to {budget:,} env steps", fontsize=9)
+        critic = next(iter(names)).partition("-")[0]
+        ax.set_title(f"{task}, {CRITICS[critic][0] if critic in CRITICS else critic} critic: median, 25-75th pct; to {budget:,} env steps",
+                     fontsize=9)
     fig.suptitle(f"{title} (0.5 updates per env step, batch 256, 3x64), seeds never tuned on", fontsize=10)
     fig.tight_layout()
     return fig
 
 
-maze_n_step = partial(maze_settings, names=MAZE_N_STEP)
-maze_noise = partial(maze_settings, names=MAZE_NOISE,
-                     title="Exploration noise on the mazes: white (Table II) against pink (--noise-beta 1), 16-step TD target")
+def maze_n_step(data: str | Path = DATA, tasks=MAZE_TASKS, budget: int = 40_000):
+    """HER on the UVFA critic with the 1-step TD target against the 16-step one, a panel per maze
+    (``data/benchmarks/TASK/uvfa-her_n_step={1,16}/seedK/``)."""
+    return maze_settings(data, tuple((t, MAZE_N_STEP) for t in tasks), budget,
+                         "n-step TD targets on the mazes: HER, UVFA, the maze defaults otherwise")
+
+
+def maze_noise(data: str | Path = DATA, tasks=MAZE_TASKS, budget: int = 40_000):
+    """HER with Table II's white exploration noise against pink noise (``--noise-beta 1``), both with
+    the 16-step target: a panel per maze for the UVFA critic, and the successor critic's on
+    ``point-umaze`` (``data/benchmarks/TASK/CRITIC-her_{n_step=16,noise_beta=1.0}/seedK/``)."""
+    panels = [(t, MAZE_NOISE["uvfa"]) for t in tasks]
+    if "point-umaze" in tasks:
+        panels.insert(1, ("point-umaze", MAZE_NOISE["successor"]))
+    return maze_settings(data, tuple(panels), budget,
+                         "Exploration noise on the mazes: white (Table II) against pink (--noise-beta 1), 16-step TD target")
 
 
 PUSH_SCREENS = (  # (method, label, run folder under data/): the fetch-push screens on tuning seeds

@@ -280,6 +280,7 @@ def test_maze_noise_figure_labels_white_and_pink_noise_per_critic(tmp_path):
         for seed in range(2):
             write_step_run(tmp_path / "benchmarks" / "point-umaze" / variant / f"seed{seed}", "noise" in variant)
     fig = maze_noise(data=tmp_path, tasks=("point-umaze",))
-    labels = fig.axes[0].get_legend_handles_labels()[1]
-    assert len(labels) == 3 and sum("pink noise" in label for label in labels) == 2  # the 1-step runs are left out
-    assert any("white noise" in label for label in labels)
+    assert len(fig.axes) == 2  # UVFA, then the successor critic
+    uvfa, successor = (ax.get_legend_handles_labels()[1] for ax in fig.axes)
+    assert uvfa == ["HER (UVFA): white noise (Table II) (2 seeds)", "HER (UVFA) [pink noise] (2 seeds)"]
+    assert successor == ["HER (successor) [pink noise] (2 seeds)"]  # the 1-step runs are left out
