@@ -12,7 +12,8 @@
     python benchmarks/fig2.py greedy                    # which mazes a push straight at the goal solves
 
 Runs go to data/fig2/TASK/CRITIC-GOALS/seedK/ with the task's training defaults
-(esm_lite.tasks) and differ only in --goals and --critic: the baselines on the UVFA critic
+(esm_lite.tasks) and differ only in --goals and --critic (with --noise-beta B every folder name
+ends in _noise_beta=B): the baselines on the UVFA critic
 (uvfa-her, uvfa-achieved, uvfa-omega), ESM on the successor critic (successor-esm), and
 with --successor-baselines the baselines on the successor critic too (successor-her, ...).
 They are sweep declarations (the ``python -m esm_lite sweep`` commands are printed), run
@@ -69,8 +70,12 @@ def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=Non
     for s in declared:
         print(s.command(), flush=True)
     jobs = sorted((j for s in declared for j in s.jobs()), key=lambda j: j.config.seed)
-    if methods:
-        jobs = [j for j in jobs if j.out.parent.name in methods]
+    if methods:  # the method's folder name without the fixed settings (successor-esm_noise_beta=1.0: successor-esm)
+        unknown = set(methods) - {j.out.parent.name.partition("_")[0] for j in jobs}
+        if unknown:
+            raise ValueError(f"--methods {' '.join(sorted(unknown))}: not in this plan, whose methods are "
+                             + ", ".join(sorted({j.out.parent.name.partition('_')[0] for j in jobs})))
+        jobs = [j for j in jobs if j.out.parent.name.partition("_")[0] in methods]
     failed = run_sweep(jobs, workers=workers, progress_bar=sys.stderr.isatty())
     if failed:
         raise RuntimeError("; ".join(f"{job.out}: {error}" for job, error in failed))

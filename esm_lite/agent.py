@@ -163,8 +163,10 @@ def exploration_noise(beta: float, episodes: int, steps: int, act_dim: int, rng:
     steps: its power spectrum falls as 1/f^beta (Eberhard et al., "Pink noise is all you need",
     ICLR 2023; drawn by the ``colorednoise`` package). beta 0 is white noise, independent per
     step (Table II's); 1 pink; 2 red, whose steps add up to a random walk, so that a policy
-    that barely moves still wanders far from its start. Each entry has unit variance along the
-    episode; ``DDPG.act`` scales it by noise_eps."""
+    that barely moves still wanders far from its start. Each series has unit variance about its
+    own mean along the episode (colorednoise's convention, as the pink-noise paper's); the mean is
+    a random offset per episode, so the per-step std across episodes is a little above 1 (about
+    1.04 pink, 1.15 red at 600 steps). ``explore`` scales it by noise_eps."""
     if beta < 0:
         raise ValueError(f"noise beta {beta} < 0: use 0 (white), 1 (pink) or 2 (red)")
     noise = colorednoise.powerlaw_psd_gaussian(beta, (episodes, act_dim, steps), random_state=rng)

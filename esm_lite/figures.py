@@ -438,7 +438,7 @@ def maze_noise(data: str | Path = DATA, tasks=MAZE_TASKS, budget: int = 40_000):
     ``point-umaze`` (``data/benchmarks/TASK/CRITIC-her_{n_step=16,noise_beta=1.0}/seedK/``)."""
     panels = [(t, MAZE_NOISE["uvfa"]) for t in tasks]
     if "point-umaze" in tasks:
-        panels.insert(1, ("point-umaze", MAZE_NOISE["successor"]))
+        panels.insert(list(tasks).index("point-umaze") + 1, ("point-umaze", MAZE_NOISE["successor"]))
     return maze_settings(data, tuple(panels), budget,
                          "Exploration noise on the mazes: white (Table II) against pink (--noise-beta 1), 16-step TD target")
 

@@ -168,7 +168,7 @@ def rollout_steps(pool: EnvPool, task: Task, act, seeds, choose_goals, rng=None,
     obs[:, 0], ag[:, 0] = first["observation"], first["achieved_goal"]
     length = np.full(E, T)
     active = np.ones(E, bool)
-    coloured = exploration_noise(noise_beta, E, T, actions.shape[2], rng) if rng is not None and noise_beta > 0 else None
+    coloured = exploration_noise(noise_beta, E, T, actions.shape[2], rng) if rng is not None and noise_beta != 0 else None
     for t in range(T):
         actions[:, t] = act(obs[:, t], goals, rng) if coloured is None else act(obs[:, t], goals, rng, noise=coloured[t])
         pool.step_async(actions[:, t], active)

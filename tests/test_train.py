@@ -434,6 +434,9 @@ def test_a_stored_run_reads_settings_added_since_as_they_were(tmp_path):
     assert TrainConfig.for_task("point-umaze").n_step == 16 and run.stored_config().n_step == 1
     from esm_lite.successor import load_run
     assert load_run(run.dir)[0].n_step == 1
+    del record["settings"]["noise_beta"]  # and before --noise-beta: white noise
+    run.config_path.write_text(json.dumps(record))
+    assert run.stored_config().noise_beta == 0.0
 
 
 def test_exploration_noise_is_coloured_along_the_episode_and_seeded():
@@ -446,6 +449,9 @@ def test_exploration_noise_is_coloured_along_the_episode_and_seeded():
         assert np.allclose(noise.std(axis=0).mean(), 1.0, atol=0.1)  # unit variance along each episode
         lag_one[beta] = np.mean([np.corrcoef(noise[:-1, e, 0], noise[1:, e, 0])[0, 1] for e in range(64)])
     assert abs(lag_one[0.0]) < 0.05 < lag_one[1.0] < lag_one[2.0]  # white: independent steps; red: nearly a walk
+    pink = exploration_noise(1.0, 200, 400, 2, np.random.default_rng(1))
+    across_episodes = np.corrcoef(pink[:, :, 0].T)[np.triu_indices(200, 1)]  # each episode its own series
+    assert np.abs(across_episodes).mean() < 0.2 and abs(np.corrcoef(pink[:, :, 0].ravel(), pink[:, :, 1].ravel())[0, 1]) < 0.1
     same = exploration_noise(1.0, 3, 50, 2, np.random.default_rng(7))
     assert np.array_equal(same, exploration_noise(1.0, 3, 50, 2, np.random.default_rng(7)))
     with pytest.raises(ValueError, match="white"):
@@ -466,15 +472,27 @@ def test_act_adds_the_given_noise_draws_scaled_by_noise_eps():
 
 
 @pytest.mark.parametrize("overlap", [0, 1])
-def test_coloured_noise_runs_are_reproducible_and_differ_from_white(tmp_path, overlap):
+def test_coloured_noise_runs_are_reproducible_and_resume(tmp_path, interrupted_run, monkeypatch, overlap):
     config = tiny_config("point-umaze", steps=1200, noise_beta=1.0, num_envs=2, overlap=overlap)
     a = train(config, tmp_path / "a", progress_bar=False)
     b = train(config, tmp_path / "b", progress_bar=False)
-    white = train(tiny_config("point-umaze", steps=1200, num_envs=2, overlap=overlap), tmp_path / "w",
-                  progress_bar=False)
     assert (a.dir / "rollouts.csv").read_text() == (b.dir / "rollouts.csv").read_text()
     assert rows_without_wall_clock(a.progress_path) == rows_without_wall_clock(b.progress_path)
-    assert rows_without_wall_clock(a.progress_path) != rows_without_wall_clock(white.progress_path)
+    interrupted_run(config, tmp_path / "cut", epoch=2)
+    resumed = train(config, tmp_path / "cut", resume=True, progress_bar=False)
+    assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(a.progress_path)
+    draws, real = [], train_module.exploration_noise  # every exploring rollout, pending ones too, is coloured
+
+    def counted(*args, **kwargs):
+        draws.append(args[0])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "exploration_noise", counted)
+    run = train(config, tmp_path / "counted", progress_bar=False)
+    with open(run.rollouts_path) as fh:
+        rollouts = sum(1 for _ in csv.DictReader(fh))
+    assert draws and set(draws) == {1.0}
+    assert len(draws) == rollouts // 2 + (1 if overlap else 0)  # a draw per round of 2; --overlap starts one more
 
 
 def test_coloured_noise_carries_a_still_policy_farther_than_white():
@@ -500,3 +518,7 @@ def test_fig2_benchmark_declares_fixed_settings_in_every_folder(tmp_path):
     assert sorted(j.out.parent.name for j in jobs) == [
         "successor-esm_noise_beta=1.0", "uvfa-achieved_noise_beta=1.0", "uvfa-her_noise_beta=1.0", "uvfa-omega_noise_beta=1.0"]
     assert all(j.config.noise_beta == 1.0 for j in jobs) and "--noise-beta 1.0" in pink[0].command()
+    fig2.DATA = tmp_path  # run_all's plan, in a scratch folder: an unknown method is refused before any work
+    with pytest.raises(ValueError, match="successor-esm, uvfa-achieved, uvfa-her, uvfa-omega"):
+        fig2.run_all("point-smaze", 300, [0], False, methods=["esm"], settings={"noise_beta": 1.0})
+    assert not list(tmp_path.glob("point-smaze/*"))
