@@ -12,8 +12,9 @@
 
 reach, umaze and push are sweep declarations (``esm_lite.sweep.Sweep``): each prints the
 ``python -m esm_lite sweep`` command it equals, runs what is not finished into
-data/benchmarks/TASK/CRITIC-her/seedK/ (umaze: CRITIC-her_n_step=16, the default named, beside the stored
-1-step runs in CRITIC-her_n_step=1; continuing interrupted runs), then prints the
+data/benchmarks/TASK/CRITIC-her/seedK/ (umaze: CRITIC-her_noise_beta=1.0, the default of now named, beside the
+stored white-noise runs in CRITIC-her_n_step=16 and 1-step runs in CRITIC-her_n_step=1; continuing interrupted
+runs), then prints the
 ``python -m esm_lite report`` table of that folder.
 """
 from __future__ import annotations
@@ -54,7 +55,7 @@ def sweeps(critic: str = "uvfa") -> dict[str, Sweep]:
         "push-large": Sweep(str(DATA / "fetch-push" / "large-scale"),
                             dict(task="fetch-push", critic=critic, steps=300_000, **PUSH_LARGE), seeds=(0, 1, 2)),
         "reach": Sweep(str(DATA / "fetch-reach"), dict(task="fetch-reach", critic=critic, steps=5000)),
-        "umaze": Sweep(str(DATA / "point-umaze"), dict(task="point-umaze", critic=critic, steps=40_000, n_step=16),
+        "umaze": Sweep(str(DATA / "point-umaze"), dict(task="point-umaze", critic=critic, steps=40_000, noise_beta=1.0),
                        seeds=REPORT_SEEDS),
         "push": Sweep(str(DATA / "fetch-push"), dict(task="fetch-push", critic=critic, steps=300_000), seeds=(0,)),
     }

@@ -49,7 +49,7 @@ class TrainConfig:
     action_l2: float = _f(0.02, "weight of the actor's action L2 penalty (Table II)", low=0.0)
     random_steps: int = _f(0, "the first env steps of a run taken with uniformly random actions (whole rollouts; spitis/mrl: 10,000 on Fetch); updates run as usual", low=0)
     noise_eps: float = _f(0.2, "std of Gaussian exploration noise, as a fraction of the action range (Table II)", low=0.0)
-    noise_beta: float = _f(0.0, "colour of that noise along each episode: its power spectrum falls as 1/f^beta (0: white, a fresh draw per step, Table II; 1: pink, Eberhard et al. 2023; 2: red, close to a random walk), scaled by noise_eps: each episode's series has unit variance about its own mean, plus a random offset per episode (per-step std about 1.04 for pink, 1.15 for red, measured over 600-step episodes)", low=0.0)
+    noise_beta: float = _f(0.0, "colour of that noise along each episode: its power spectrum falls as 1/f^beta (0: white, a fresh draw per step, Table II; 1: pink, Eberhard et al. 2023; 2: red, close to a random walk; the maze defaults use 1), scaled by noise_eps: each episode's series has unit variance about its own mean, plus a random offset per episode (per-step std about 1.04 for pink, 1.15 for red, measured over 600-step episodes)", low=0.0)
     random_eps: float = _f(0.3, "probability of a uniformly random exploration action (Table II)", low=0.0, high=1.0)
     layer_norm: int = _f(0, "1: a LayerNorm before each hidden ReLU of the critic (psi and phi for the successor critic)", choices=(0, 1))
     twin_q: int = _f(0, "1: TD3's clipped double Q: two critics, the TD target takes the smaller target Q; the actor follows the first", choices=(0, 1))

@@ -353,16 +353,18 @@ def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-c
 MAZE_DEFAULT_STAGES = (  # (panel title, folder under data/benchmarks/TASK/, its two method folders)
     ("before: the old maze defaults", "before-stable-defaults", ("uvfa-her", "successor-her")),
     ("the stable defaults, 1-step TD target (tuning rounds 1-10)", "", ("uvfa-her_n_step=1", "successor-her_n_step=1")),
-    ("now: 16-step TD target (rounds 11-12; esm_lite.tasks)", "", ("uvfa-her_n_step=16", "successor-her_n_step=16")),
+    ("16-step TD target, white noise (rounds 11-12)", "", ("uvfa-her_n_step=16", "successor-her_n_step=16")),
+    ("now: 16-step target, pink noise (round 13; esm_lite.tasks)", "",
+     ("uvfa-her_noise_beta=1.0", "successor-her_noise_beta=1.0")),
 )
 
 
 def maze_defaults(data: str | Path = DATA, task: str = "point-umaze", budget: int = 40_000):
     """The maze defaults at each stage of the tuning (``MAZE_DEFAULT_STAGES``, a panel each): test
-    success of HER on each critic, from ``data/benchmarks/TASK/.../CRITIC-her[_n_step=N]/``, read up
+    success of HER on each critic, from ``data/benchmarks/TASK/.../CRITIC-her[_SETTING]/``, read up
     to ``budget`` steps."""
     folder = Path(data) / "benchmarks" / task
-    fig, axes = plt.subplots(1, len(MAZE_DEFAULT_STAGES), figsize=(6 * len(MAZE_DEFAULT_STAGES), 4.4), sharey=True)
+    fig, axes = plt.subplots(1, len(MAZE_DEFAULT_STAGES), figsize=(5 * len(MAZE_DEFAULT_STAGES), 4.4), sharey=True)
     for ax, (title, sub, wanted) in zip(axes, MAZE_DEFAULT_STAGES):
         names = [n for n in wanted if (folder / sub / n).is_dir()]
         if not names:

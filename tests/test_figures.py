@@ -167,12 +167,12 @@ def test_maze_defaults_figure_has_a_panel_per_stage(tmp_path):
     for _, sub, variants in MAZE_DEFAULT_STAGES:
         for variant in variants:
             for seed in range(2):
-                write_step_run(tmp_path / "benchmarks" / "point-umaze" / sub / variant / f"seed{seed}", "n_step=16" in variant)
+                write_step_run(tmp_path / "benchmarks" / "point-umaze" / sub / variant / f"seed{seed}", "noise_beta" in variant)
     fig = maze_defaults(data=tmp_path)
-    assert len(fig.axes) == 3 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
-    assert [len(ax.get_lines()) for ax in fig.axes] == [2, 2, 2]  # each panel: its stage's two critics only
-    assert sorted(line.get_linestyle() for line in fig.axes[2].get_lines()) == ["-", "--"]  # UVFA solid, successor dashed
-    assert max(fig.axes[1].get_lines()[0].get_ydata()) == 0 and fig.axes[2].get_lines()[0].get_ydata()[-1] == 1
+    assert len(fig.axes) == 4 and all(ax.get_xlim() == (0, 40_000) for ax in fig.axes)
+    assert [len(ax.get_lines()) for ax in fig.axes] == [2, 2, 2, 2]  # each panel: its stage's two critics only
+    assert sorted(line.get_linestyle() for line in fig.axes[3].get_lines()) == ["-", "--"]  # UVFA solid, successor dashed
+    assert max(fig.axes[2].get_lines()[0].get_ydata()) == 0 and fig.axes[3].get_lines()[0].get_ydata()[-1] == 1
     with pytest.raises(FileNotFoundError, match="no runs under"):
         maze_defaults(data=tmp_path / "empty")
 

@@ -436,7 +436,8 @@ def test_a_stored_run_reads_settings_added_since_as_they_were(tmp_path):
     assert load_run(run.dir)[0].n_step == 1
     del record["settings"]["noise_beta"]  # and before --noise-beta: white noise
     run.config_path.write_text(json.dumps(record))
-    assert run.stored_config().noise_beta == 0.0
+    assert TrainConfig.for_task("point-umaze").noise_beta == 1.0 and run.stored_config().noise_beta == 0.0
+    assert TrainConfig.for_task("fetch-push").noise_beta == 0.0  # pink noise is a maze default only
 
 
 def test_exploration_noise_is_coloured_along_the_episode_and_seeded():
@@ -514,6 +515,7 @@ def test_fig2_benchmark_declares_fixed_settings_in_every_folder(tmp_path):
     pink = fig2.sweeps("point-smaze", 30_000, [0], False, data=tmp_path, settings={"noise_beta": 1.0})
     assert sorted(j.out.parent.name for s in plain for j in s.jobs()) == [
         "successor-esm", "uvfa-achieved", "uvfa-her", "uvfa-omega"]
+    assert all(j.config.noise_beta == 1.0 for s in plain for j in s.jobs())  # the maze default: pink
     jobs = [j for s in pink for j in s.jobs()]
     assert sorted(j.out.parent.name for j in jobs) == [
         "successor-esm_noise_beta=1.0", "uvfa-achieved_noise_beta=1.0", "uvfa-her_noise_beta=1.0", "uvfa-omega_noise_beta=1.0"]
