@@ -431,7 +431,7 @@ def maze_n_step(data: str | Path = DATA, tasks=MAZE_TASKS, budget: int = 40_000)
     """HER on the UVFA critic with the 1-step TD target against the 16-step one, a panel per maze
     (``data/benchmarks/TASK/uvfa-her_n_step={1,16}/seedK/``)."""
     return maze_settings(data, tuple((t, MAZE_N_STEP) for t in tasks), budget,
-                         "n-step TD targets on the mazes: HER, UVFA, the maze defaults otherwise")
+                         "n-step TD targets on the mazes: HER, UVFA, white noise (Table II), the maze defaults otherwise")
 
 
 def maze_noise(data: str | Path = DATA, tasks=MAZE_TASKS, budget: int = 40_000):

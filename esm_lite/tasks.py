@@ -196,7 +196,7 @@ def _fetch(env_id: str, description: str, goal_blocks: int = 1, **train_defaults
 # - noise_beta 1: pink exploration noise, correlated along the episode (round 13: on the tuning maze
 #   point-large 2 of 3 seeds ended at 1.0 against 1 of 3 with white noise; red noise, 2, did not hold;
 #   then on seeds never tuned on, point-umaze 10 of 10 seeds ended >= 0.9 against 7 of 10); runs stored
-#   before it have no noise_beta in their config (white noise, 0).
+#   before it have no noise_beta in their config (white noise, 0). ant-umaze takes it too, unmeasured there.
 _MAZE_DEFAULTS = dict(episodes_per_cycle=2, cycles_per_epoch=5, eval_every=1000, updates_per_step=0.5, hidden=64,
                       action_l2=0.01, gamma=0.99, twin_q=1, actor_lr=3e-4, polyak=0.98, n_step=16, noise_beta=1.0)
 
