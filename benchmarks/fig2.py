@@ -2,6 +2,7 @@
 
     python benchmarks/fig2.py estimate                  # cost of the plan, from measured update times
     python benchmarks/fig2.py run                       # the stored Fig. 2: point-smaze, 30,000 steps, seeds 0-9
+    python benchmarks/fig2.py run --noise-beta 0        # the same with white noise (data/before-pink-noise/ holds them)
     python benchmarks/fig2.py run --successor-baselines # also HER/ACHIEVED/OMEGA on psi^T phi
     python benchmarks/fig2.py run --variants            # also this repository's esm-relative
     python benchmarks/fig2.py run --task point-medium --steps 20000   # the earlier lite figure's maze
