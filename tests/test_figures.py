@@ -51,6 +51,22 @@ def test_fig2_and_fig4_are_drawn_from_data(tmp_path, name):
     assert main(["figure", name, "--task", "point-large", "--data", str(tmp_path), "--out", str(out)]) == 2
 
 
+def test_fig2_titles_name_the_exploration_noise_of_the_runs(tmp_path):
+    from esm_lite.figures import exploration_noise, fig2
+    fake_fig2_data(tmp_path)
+    folder = tmp_path / "fig2" / "point-medium"
+    assert exploration_noise(folder) == "exploration noise not recorded"  # no config.json at all
+    configs = sorted(folder.glob("*/seed*"))
+    for i, run in enumerate(configs):  # one run stored before --noise-beta existed: white
+        settings = {"steps": 6000} if i == 0 else {"steps": 6000, "noise_beta": 1.0}
+        (run / "config.json").write_text(json.dumps({"settings": settings}))
+    assert exploration_noise(folder) == "exploration noise: pink (5 runs), white (1 run)"
+    (configs[0] / "config.json").write_text(json.dumps({"settings": {"steps": 6000, "noise_beta": 1.0}}))
+    assert exploration_noise(folder) == "pink exploration noise"
+    fig = fig2(data=tmp_path, task="point-medium")
+    assert "pink exploration noise" in fig.axes[0].get_title()
+
+
 def test_trailing_mean_averages_each_row_over_its_last_points():
     from esm_lite.figures import trailing_mean
     values = np.array([[0.0, 1.0, 2.0, 3.0, 4.0], [1.0, 1.0, 1.0, 1.0, 1.0]])
