@@ -41,11 +41,12 @@ class Job:
 
     @property
     def action(self) -> str:
-        """``start``, ``resume`` or ``skip`` (finished at this budget)."""
+        """``start``, ``resume`` or ``skip`` (finished at this budget, or stopped past it: a
+        staged campaign interrupted beyond a stage; a run is never cut back)."""
         run = Run(self.out)
         if not run.exists():
             return "start"
-        return "skip" if run.is_finished(self.config.steps) else "resume"
+        return "skip" if run.is_finished(self.config.steps) or run.steps_done() > self.config.steps else "resume"
 
 
 def parse_grid(items: list[str] | None) -> dict[str, list]:

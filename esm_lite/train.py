@@ -287,6 +287,10 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     config.validate()
     run = Run(out)
     run.check_can_start(config, resume)
+    if resume and run.steps_done() > config.steps:  # its buffer would not fit the smaller budget
+        raise ValueError(f"the run in {run.dir} already holds {run.steps_done():,} env steps, more than "
+                         f"--steps {config.steps:,}: pass --steps {run.steps_done()} or more to continue it "
+                         "(a run is never cut back)")
     task = get_task(config.task)
     torch.set_num_threads(config.torch_threads)
     rng = set_seed(config.seed)

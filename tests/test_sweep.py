@@ -88,6 +88,12 @@ def test_interrupted_job_is_continued_to_the_uninterrupted_rows(tmp_path, interr
     job = plan(dict(settings), {}, [0], out)[0]
     interrupted_run(job.config, job.out, epoch=2)
     assert job.action == "resume"
+    # a stage below what the interrupted run holds (a staged campaign stopped past it): skipped, never cut back
+    done = int(read_progress(job.out / "progress.csv")[-1]["env_steps"])
+    smaller = plan({**settings, "steps": done - 1}, {}, [0], out)[0]
+    assert smaller.action == "skip"
+    with pytest.raises(ValueError, match=f"already holds {done:,} env steps, more than --steps {done - 1:,}"):
+        train(smaller.config, smaller.out, resume=True, progress_bar=False)
     assert run_sweep([job], "local", workers=1, progress_bar=False, log=lambda *_: None) == []
     full = train(job.config, tmp_path / "full", progress_bar=False)
     assert rows_without_wall_clock(job.out / "progress.csv") == rows_without_wall_clock(full.progress_path)
