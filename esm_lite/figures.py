@@ -244,12 +244,15 @@ NOISE_NAMES = {0.0: "white", 1.0: "pink", 2.0: "red"}
 """The names of the exploration-noise colours (--noise-beta) the stored runs use."""
 
 
-def exploration_noise(folder: str | Path) -> str:
+def exploration_noise(folder: str | Path, methods=None) -> str:
     """The exploration noise of the runs under ``folder/METHOD/seed*/`` (their config.json; a
     run stored before --noise-beta existed had white noise), for a figure's title: e.g.
-    "pink exploration noise", or each colour with its run count where the runs differ."""
-    betas = [float(json.loads(p.read_text())["settings"].get("noise_beta", 0.0))
-             for p in sorted(Path(folder).glob("*/seed*/config.json"))]
+    "pink exploration noise", or each colour with its run count where the runs differ;
+    ``methods``: only those METHOD folders (a panel's), else all."""
+    folder = Path(folder)
+    paths = sorted(folder.glob("*/seed*/config.json")) if methods is None else \
+        sorted(p for m in methods for p in (folder / m).glob("seed*/config.json"))
+    betas = [float(json.loads(p.read_text())["settings"].get("noise_beta", 0.0)) for p in paths]
     if not betas:
         return "exploration noise not recorded"
     names = [NOISE_NAMES.get(b, f"beta={b:g}") for b in betas]
@@ -288,7 +291,7 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
     for m, (x, v, n) in curves_on_step_grid(folder, column).items():
         window = max(1, round(window_steps / (x[1] - x[0]))) if window_steps and x[-1] > x[0] else 1
         curves[m] = (x, trailing_mean(v / scale, window), n)
-    planned, noise = fig2_budget(folder), exploration_noise(folder)
+    planned = fig2_budget(folder)
     def is_esm(m):
         return method(m) is not None and (method(m).critic, method(m).goals, method(m).variant) == ("successor", "esm", "")
     panels = [("the paper's comparison: baselines on UVFA, ESM on the successor critic",
@@ -303,7 +306,7 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
         plot_median_band(ax, {m: curves[m] for m in methods}, ylabel, notes, ylim)
         ax.set_xlabel("environment steps (from the first evaluation every seed has)")
         ax.set_title(f"{name}\n{task}: median, 25-75th pct; {seeds_text({m: curves[m] for m in methods})} per method; "
-                     f"budget {planned:,} steps per run; {noise}", fontsize=9)
+                     f"budget {planned:,} steps per run; {exploration_noise(folder, methods)}", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return fig

@@ -10,7 +10,9 @@ selector, and every setting the command gave (grid or fixed, but for ``--steps``
 ``uvfa-her_hidden=256_polyak=0.99``. A job whose
 folder holds a finished run of that budget is skipped, an interrupted one is continued
 from its checkpoint (as ``train --resume``), a missing one is started; so the same
-command run again does no finished work again, and a larger ``--steps`` extends them.
+command run again does no finished work again, and a larger ``--steps`` extends them. An
+interrupted run that already holds more env steps than ``--steps`` (a staged campaign stopped
+past a stage) is left as it is: a run is never cut back.
 
 Every setting is checked before any work starts: an unknown grid key or an impossible
 value is refused with the known keys or the allowed range named.
@@ -46,7 +48,13 @@ class Job:
         run = Run(self.out)
         if not run.exists():
             return "start"
-        return "skip" if run.is_finished(self.config.steps) or run.steps_done() > self.config.steps else "resume"
+        return "skip" if run.is_finished(self.config.steps) or self.past_budget else "resume"
+
+    @property
+    def past_budget(self) -> bool:
+        """An unfinished run that already holds more env steps than this job's budget."""
+        run = Run(self.out)
+        return run.exists() and not run.is_finished(self.config.steps) and run.steps_done() > self.config.steps
 
 
 def parse_grid(items: list[str] | None) -> dict[str, list]:
@@ -173,8 +181,10 @@ def run_sweep(jobs: list[Job], backend: str = "local", workers: int | None = Non
         raise ValueError(f"--workers must be >= 1, got {workers}")
     todo = [j for j in jobs if j.action != "skip"]
     counts = {a: sum(j.action == a for j in jobs) for a in ("start", "resume", "skip")}
+    past = sum(j.past_budget for j in jobs)
     log(f"sweep: {len(jobs)} runs: {counts['start']} to start, {counts['resume']} to continue, "
-        f"{counts['skip']} finished already")
+        f"{counts['skip'] - past} finished already"
+        + (f", {past} interrupted past this --steps (left as they are)" if past else ""))
     failed: list[tuple[Job, str]] = []
     if not todo:
         return failed

@@ -287,7 +287,9 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     config.validate()
     run = Run(out)
     run.check_can_start(config, resume)
-    if resume and run.steps_done() > config.steps:  # its buffer would not fit the smaller budget
+    # a smaller budget than the run was made with, and fewer steps than it holds (a maze run that
+    # ended past its own --steps resumes as it is): on Fetch its buffer would not even fit
+    if resume and config.steps < run.stored_settings()["steps"] and run.steps_done() > config.steps:
         raise ValueError(f"the run in {run.dir} already holds {run.steps_done():,} env steps, more than "
                          f"--steps {config.steps:,}: pass --steps {run.steps_done()} or more to continue it "
                          "(a run is never cut back)")

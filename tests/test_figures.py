@@ -56,12 +56,13 @@ def test_fig2_titles_name_the_exploration_noise_of_the_runs(tmp_path):
     fake_fig2_data(tmp_path)
     folder = tmp_path / "fig2" / "point-medium"
     assert exploration_noise(folder) == "exploration noise not recorded"  # no config.json at all
-    configs = sorted(folder.glob("*/seed*"))
-    for i, run in enumerate(configs):  # one run stored before --noise-beta existed: white
+    runs = sorted(folder.glob("*/seed*"))  # successor-esm's 3, then uvfa-her's 3
+    for i, run in enumerate(runs):  # one run stored before --noise-beta existed: white
         settings = {"steps": 6000} if i == 0 else {"steps": 6000, "noise_beta": 1.0}
         (run / "config.json").write_text(json.dumps({"settings": settings}))
     assert exploration_noise(folder) == "exploration noise: pink (5 runs), white (1 run)"
-    (configs[0] / "config.json").write_text(json.dumps({"settings": {"steps": 6000, "noise_beta": 1.0}}))
+    assert exploration_noise(folder, ["uvfa-her"]) == "pink exploration noise"  # only a panel's methods
+    (runs[0] / "config.json").write_text(json.dumps({"settings": {"steps": 6000, "noise_beta": 1.0}}))
     assert exploration_noise(folder) == "pink exploration noise"
     fig = fig2(data=tmp_path, task="point-medium")
     assert "pink exploration noise" in fig.axes[0].get_title()

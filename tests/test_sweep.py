@@ -94,10 +94,17 @@ def test_interrupted_job_is_continued_to_the_uninterrupted_rows(tmp_path, interr
     assert smaller.action == "skip"
     with pytest.raises(ValueError, match=f"already holds {done:,} env steps, more than --steps {done - 1:,}"):
         train(smaller.config, smaller.out, resume=True, progress_bar=False)
+    messages = []
+    assert run_sweep([smaller], "local", workers=1, progress_bar=False, log=messages.append) == []
+    assert "0 finished already, 1 interrupted past this --steps (left as they are)" in messages[0]
     assert run_sweep([job], "local", workers=1, progress_bar=False, log=lambda *_: None) == []
     full = train(job.config, tmp_path / "full", progress_bar=False)
     assert rows_without_wall_clock(job.out / "progress.csv") == rows_without_wall_clock(full.progress_path)
     assert len(json.loads((job.out / "config.json").read_text())["sessions"]) == 2
+    # a finished maze run may end past its own --steps: resumed with that budget, it is left as it is
+    assert read_progress(job.out / "progress.csv")[-1]["env_steps"] > settings["steps"]
+    train(job.config, job.out, resume=True, progress_bar=False)
+    assert rows_without_wall_clock(job.out / "progress.csv") == rows_without_wall_clock(full.progress_path)
 
 
 def test_existing_folder_with_other_settings_is_refused(tmp_path):
