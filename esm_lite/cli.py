@@ -128,8 +128,10 @@ def sweep_command(args) -> int:
         return 130
     for job, error in failed:
         print(f"error: {job.out}: {error}", file=sys.stderr)
-    print(f"{len(jobs) - len(failed)} of {len(jobs)} runs finished in {args.out}; "
-          f"summary: python -m esm_lite report {args.out}")
+    past = sum(job.past_budget for job in jobs)  # skipped, not finished: they hold more than this --steps
+    print(f"{len(jobs) - len(failed) - past} of {len(jobs)} runs finished in {args.out}"
+          + (f" ({past} left interrupted past this --steps)" if past else "")
+          + f"; summary: python -m esm_lite report {args.out}")
     return 1 if failed else 0
 
 

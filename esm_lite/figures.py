@@ -57,20 +57,30 @@ def steps_to(steps: np.ndarray, values: np.ndarray, level: float) -> float | Non
 
 def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, ylim=(-0.02, 1.02)) -> None:
     """Median line and 25th-75th percentile band of every variant on one axis, each in the
-    colour and line style of its method (esm_lite.methods); ``notes`` adds text to a label;
+    colour and line style of its method (esm_lite.methods); where no method has two settings
+    (``_KEY=VALUE``) in the panel, a setting keeps its critic's line style; where the curves end more than 5 % apart, each
+    label gives its last step; ``notes`` adds text to a label;
     the y axis spans ``ylim`` (success rates: 0 to 1, a little below 0 so that a curve at 0 shows); when every
     median and quartile is 0, the panel says so."""
     used = set()
+    bases = [(m.goals, m.critic) for m in map(method, curves) if m is not None]
+    one_each = len(bases) == len(set(bases))  # no method in the panel with two settings
+    ends = [int(steps[-1]) for steps, _, _ in curves.values()]
+    unequal = bool(ends) and min(ends) < 0.95 * max(ends)  # not the few steps by which maze step grids differ
     for i, (name, (steps, values, n_seeds)) in enumerate(curves.items()):
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
         look = style(name, i)
+        m = method(name)
+        if one_each and m is not None and m.variant and m.critic:
+            look["linestyle"] = CRITICS[m.critic][1]  # the only setting of its method here: its critic's line style
         marker = None
         if (look["color"], look["linestyle"], None) in used:  # settings of one method: same colour, another look
             look["linestyle"], marker = next((d, mk) for d, mk in VARIANT_LOOKS + EXTRA_LOOKS
                                              if (look["color"], d, mk) not in used and (look["color"], d, None) not in used)
         used.add((look["color"], look["linestyle"], marker))
-        label = f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seed{'s' if n_seeds != 1 else ''})"
+        label = (f"{look['label']}{(notes or {}).get(name, '')} ({n_seeds} seed{'s' if n_seeds != 1 else ''}"
+                 + (f", to {int(steps[-1]):,} steps)" if unequal else ")"))
         ax.plot(steps, median, linestyle=look["linestyle"], color=look["color"], lw=2, label=label,
                 marker=marker, markevery=max(1, len(steps) // 8), markersize=5)
         ax.fill_between(steps, lo, hi, color=look["color"], alpha=0.2)
@@ -111,6 +121,12 @@ def budget(curves: dict) -> int:
     return int(max(steps[-1] for steps, _, _ in curves.values()))
 
 
+def budget_text(curves: dict) -> str:
+    """The last step of a panel's curves: "150,000", or "100,000-117,000" where they end more than 5 % apart."""
+    ends = sorted(int(steps[-1]) for steps, _, _ in curves.values())
+    return f"{ends[-1]:,}" if ends[0] >= 0.95 * ends[-1] else f"{ends[0]:,}-{ends[-1]:,}"
+
+
 def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matched: bool = False):
     """Fig. 3, lite: test success of the successor Q-net against the UVFA critic, both with
     HER and desired behaviour goals, from ``data/fig3/TASK/CRITIC/seedK/``; with ``matched``,
@@ -125,7 +141,7 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
     for ax, task in zip(axes[0], present):
         curves = load_curves(folder / task)
         plot_median_band(ax, curves, "test success rate")
-        ax.set_title(f"{task}: median, 25-75th pct; budget {budget(curves):,} steps")
+        ax.set_title(f"{task}: median, 25-75th pct; budget {budget_text(curves)} steps")
     fig.suptitle("Fig. 3 (lite): successor Q-net vs UVFA critic, HER"
                  + ("; the same gradient bound and samples per update" if matched else ""))
     fig.tight_layout()

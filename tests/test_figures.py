@@ -137,6 +137,18 @@ def test_the_matched_fig3_reads_its_own_folder(tmp_path):
     assert out.stat().st_size > 0
 
 
+def test_the_matched_fig3_tells_the_critics_apart_and_gives_each_its_steps(tmp_path):
+    write_runs(tmp_path, "fetch-push", "uvfa-her_clip_uvfa=1", 2, [1000, 2000], figure="fig3-matched")
+    write_runs(tmp_path, "fetch-push", "successor-her_successor_batches=1", 2, [1000, 2000, 3000], figure="fig3-matched")
+    ax = fig3(data=tmp_path, matched=True).axes[0]
+    styles = {line.get_label(): line.get_linestyle() for line in ax.get_lines()}
+    assert sorted(styles.values()) == ["-", "--"]  # alone for its critic, each setting keeps the critic's line style
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("UVFA" in t and "to 2,000 steps" in t for t in labels)
+    assert any("successor" in t and "to 3,000 steps" in t for t in labels)
+    assert "budget 2,000-3,000 steps" in ax.get_title()
+
+
 def test_the_registry_colours_by_selector_and_styles_by_critic():
     assert style("uvfa-her")["color"] == style("successor-her")["color"] == style("her")["color"]
     assert style("uvfa-her")["linestyle"] == "-" and style("successor-her")["linestyle"] == "--"

@@ -82,7 +82,7 @@ def test_tiny_sweep_runs_every_job_then_skips_them(tmp_path, backend):
     assert before == {j.out: (j.out / "progress.csv").stat().st_mtime_ns for j in jobs}
 
 
-def test_interrupted_job_is_continued_to_the_uninterrupted_rows(tmp_path, interrupted_run):
+def test_interrupted_job_is_continued_to_the_uninterrupted_rows(tmp_path, interrupted_run, capsys):
     settings = {**TINY, "steps": 1500}
     out = tmp_path / "sweep"
     job = plan(dict(settings), {}, [0], out)[0]
@@ -97,6 +97,10 @@ def test_interrupted_job_is_continued_to_the_uninterrupted_rows(tmp_path, interr
     messages = []
     assert run_sweep([smaller], "local", workers=1, progress_bar=False, log=messages.append) == []
     assert "0 finished already, 1 interrupted past this --steps (left as they are)" in messages[0]
+    flags = [a for k, v in {**TINY, "steps": done - 1}.items() if k != "task" for a in (f"--{k.replace('_', '-')}", str(v))]
+    assert main(["sweep", "--task", "point-umaze", *flags, "--seeds", "0", "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "0 of 1 runs finished in" in printed and "(1 left interrupted past this --steps)" in printed
     assert run_sweep([job], "local", workers=1, progress_bar=False, log=lambda *_: None) == []
     full = train(job.config, tmp_path / "full", progress_bar=False)
     assert rows_without_wall_clock(job.out / "progress.csv") == rows_without_wall_clock(full.progress_path)
