@@ -340,10 +340,12 @@ class DDPG:
             returns = (gamma ** steps * r * before).sum(dim=1)
             return (returns + gamma ** m * after * q_next).clamp(0.0, self.max_return)
 
-    def critic_loss(self, batch: dict) -> torch.Tensor:
-        """Squared TD error of Eq. (3) (with ``twin_q``, the mean over both critics)."""
+    def critic_loss(self, batch: dict, y: torch.Tensor | None = None) -> torch.Tensor:
+        """Squared TD error of Eq. (3) (with ``twin_q``, the mean over both critics); ``y``: the
+        batch's ``td_target`` where it is known already."""
         o, g = self.inputs(batch["obs"], batch["goal"])
-        a, phi_obs, y = self.tensor(batch["action"]), self.phi_inputs(batch)[0], self.td_target(batch)
+        a, phi_obs = self.tensor(batch["action"]), self.phi_inputs(batch)[0]
+        y = self.td_target(batch) if y is None else y
         return sum(((c(o, g, a, phi_obs) - y) ** 2).mean() for c in self.critics) / len(self.critics)
 
     def actor_loss(self, batch: dict) -> torch.Tensor:
@@ -353,11 +355,12 @@ class DDPG:
         penalty = self.settings.action_l2 * ((action / self.max_action) ** 2).mean()
         return -self.critic(o, g, action, self.phi_inputs(batch)[0]).mean() + penalty
 
-    def block_step(self, block: str, batch: dict) -> float:
+    def block_step(self, block: str, batch: dict, y: torch.Tensor | None = None) -> float:
         """One constrained step of one successor block ("psi": theta_1, "phi": theta_2) on the
-        TD error of Eq. (3), its gradient clipped to norm ``grad_clip``; returns the loss."""
+        TD error of Eq. (3), its gradient clipped to norm ``grad_clip``; returns the loss.
+        ``y``: the batch's ``td_target`` where it is known already."""
         opt, params = {"psi": self.psi_opt, "phi": self.phi_opt}[block], self.block_parameters(block)
-        loss = self.critic_loss(batch)
+        loss = self.critic_loss(batch, y)
         for critic in self.critics:
             critic.zero_grad()
         # the gradient of this block only: the other block's backward pass is never run
@@ -375,7 +378,10 @@ class DDPG:
         if len(batches) != self.batches_per_update:
             raise ValueError(f"this critic updates on {self.batches_per_update} minibatches, got {len(batches)}")
         if self.successor:  # with successor_batches 1, both block steps on the one minibatch
-            critic_loss = (self.block_step("psi", batches[0]) + self.block_step("phi", batches[-1])) / 2
+            y = None
+            if len(batches) == 1 and self.settings.target_noise == 0:
+                y = self.td_target(batches[0])  # the target nets do not move between the two steps
+            critic_loss = (self.block_step("psi", batches[0], y) + self.block_step("phi", batches[-1], y)) / 2
         else:
             loss = self.critic_loss(batches[0])
             self.critic_opt.zero_grad()
@@ -385,9 +391,15 @@ class DDPG:
                                                self.settings.grad_clip)
             self.critic_opt.step()
             critic_loss = loss.item()
-        actor_loss = self.actor_loss(batches[0])
-        self.actor_opt.zero_grad()
-        actor_loss.backward()
+        for critic in self.critics:  # the actor step needs dQ/da only: no critic weight gradients
+            critic.requires_grad_(False)
+        try:
+            actor_loss = self.actor_loss(batches[0])
+            self.actor_opt.zero_grad()
+            actor_loss.backward()
+        finally:
+            for critic in self.critics:
+                critic.requires_grad_(True)
         self.actor_opt.step()
         if self.settings.target_update == "update":
             self.update_targets()

@@ -122,8 +122,14 @@ def test_one_successor_minibatch_steps_both_blocks_on_it():
     batch = make_batch(0)
     reference.block_step("psi", batch)
     reference.block_step("phi", batch)
+    loss = reference.actor_loss(batch)  # the actor step as Eq. (5) reads, back-propagated through everything
+    reference.actor_opt.zero_grad()
+    loss.backward()
+    reference.actor_opt.step()
     agent.update(batch)
     assert same(params(reference.critic), params(agent.critic))
+    assert same(params(reference.actor), params(agent.actor))  # bitwise, though it skips the critic's weight gradients
+    assert all(p.requires_grad for p in agent.critic.parameters())  # the critic learns again in the next update
     with pytest.raises(ValueError, match="this critic updates on 1 minibatches, got 2"):
         agent.update(batch, make_batch(1))
 
