@@ -141,7 +141,8 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
     for ax, task in zip(axes[0], present):
         curves = load_curves(folder / task)
         plot_median_band(ax, curves, "test success rate")
-        ax.set_title(f"{task}: median, 25-75th pct; budget {budget_text(curves)} steps")
+        ax.set_title(f"{task}: median, 25-75th pct; budget {budget_text(curves)} steps\n"
+                     f"{compute_text(folder / task)}", fontsize=10)
     fig.suptitle("Fig. 3 (lite): successor Q-net vs UVFA critic, HER"
                  + ("; the same gradient bound and samples per update" if matched else ""))
     fig.tight_layout()
@@ -276,6 +277,22 @@ def exploration_noise(folder: str | Path, methods=None) -> str:
         return f"{names[0]} exploration noise"
     counts = {n: names.count(n) for n in sorted(set(names))}
     return "exploration noise: " + ", ".join(f"{n} ({k} run{'s' * (k > 1)})" for n, k in counts.items())
+
+
+def compute_text(folder: str | Path) -> str:
+    """The compute of the runs under ``folder/METHOD/seed*/`` (their config.json), for a
+    figure's title: e.g. "3x256, batch 256, 40 updates per 2 rollouts", or each setting with
+    its run count where the runs differ."""
+    texts = []
+    for path in sorted(Path(folder).glob("*/seed*/config.json")):
+        s = json.loads(path.read_text())["settings"]
+        rate = (f"{s['updates_per_step']:g} updates per env step" if s.get("updates_per_step", 0) > 0
+                else f"{s['updates_per_cycle']} updates per {s['episodes_per_cycle']} rollouts")
+        texts.append(f"{s['layers']}x{s['hidden']}, batch {s['batch_size']}, {rate}")
+    if not texts:
+        return "compute not recorded"
+    counts = {t: texts.count(t) for t in sorted(set(texts))}
+    return texts[0] if len(counts) == 1 else "; ".join(f"{t} ({k} runs)" for t, k in counts.items())
 
 
 def trailing_mean(values: np.ndarray, window: int) -> np.ndarray:

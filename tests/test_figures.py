@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from esm_lite.config import TrainConfig
 from esm_lite.figures import fig3
 from esm_lite.methods import method, style
 from esm_lite.runs import COLUMNS, MAZE_COLUMNS, SUCCESSOR_COLUMNS
@@ -140,7 +141,11 @@ def test_the_matched_fig3_reads_its_own_folder(tmp_path):
 def test_the_matched_fig3_tells_the_critics_apart_and_gives_each_its_steps(tmp_path):
     write_runs(tmp_path, "fetch-push", "uvfa-her_clip_uvfa=1", 2, [1000, 2000], figure="fig3-matched")
     write_runs(tmp_path, "fetch-push", "successor-her_successor_batches=1", 2, [1000, 2000, 3000], figure="fig3-matched")
+    for run in (tmp_path / "fig3-matched" / "fetch-push").glob("*/seed*"):
+        settings = TrainConfig.for_task("fetch-push", batch_size=128 if "uvfa" in run.parent.name else 256).to_dict()
+        (run / "config.json").write_text(json.dumps({"settings": settings}))
     ax = fig3(data=tmp_path, matched=True).axes[0]
+    assert "3x256, batch 128, 40 updates per 2 rollouts (2 runs); 3x256, batch 256, 40 updates per 2 rollouts (2 runs)" in ax.get_title()
     styles = {line.get_label(): line.get_linestyle() for line in ax.get_lines()}
     assert sorted(styles.values()) == ["-", "--"]  # alone for its critic, each setting keeps the critic's line style
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
