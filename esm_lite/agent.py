@@ -391,15 +391,9 @@ class DDPG:
                                                self.settings.grad_clip)
             self.critic_opt.step()
             critic_loss = loss.item()
-        for critic in self.critics:  # the actor step needs dQ/da only: no critic weight gradients
-            critic.requires_grad_(False)
-        try:
-            actor_loss = self.actor_loss(batches[0])
-            self.actor_opt.zero_grad()
-            actor_loss.backward()
-        finally:
-            for critic in self.critics:
-                critic.requires_grad_(True)
+        actor_loss = self.actor_loss(batches[0])
+        self.actor_opt.zero_grad()
+        actor_loss.backward(inputs=list(self.actor.parameters()))  # dQ/da only: no critic weight gradients
         self.actor_opt.step()
         if self.settings.target_update == "update":
             self.update_targets()

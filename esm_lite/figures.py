@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .methods import CRITICS, method, style
-from .runs import read_progress
+from .runs import Run, read_progress
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 VARIANT_LOOKS = (("-.", "s"), ("--", "^"), ((0, (8, 2, 1, 2)), "D"), ("-", "v"), (":", "x"), ((0, (1, 1)), "*"))
@@ -280,12 +280,16 @@ def exploration_noise(folder: str | Path, methods=None) -> str:
 
 
 def compute_text(folder: str | Path) -> str:
-    """The compute of the runs under ``folder/METHOD/seed*/`` (their config.json), for a
+    """The compute of the runs under ``folder/METHOD/seed*/`` that the curves draw (those with
+    progress rows; settings from config.json, a setting added since at its default), for a
     figure's title: e.g. "3x256, batch 256, 40 updates per 2 rollouts", or each setting with
     its run count where the runs differ."""
     texts = []
     for path in sorted(Path(folder).glob("*/seed*/config.json")):
-        s = json.loads(path.read_text())["settings"]
+        run = Run(path.parent)
+        if not run.rows():
+            continue
+        s = run.stored_settings()
         rate = (f"{s['updates_per_step']:g} updates per env step" if s.get("updates_per_step", 0) > 0
                 else f"{s['updates_per_cycle']} updates per {s['episodes_per_cycle']} rollouts")
         texts.append(f"{s['layers']}x{s['hidden']}, batch {s['batch_size']}, {rate}")

@@ -51,7 +51,8 @@ class Method:
 
     @property
     def linestyle(self) -> str:
-        """The critic's line style; dotted for a run with settings of its own (a variant)."""
+        """The critic's line style; dotted for a run with settings of its own (a variant), except
+        in a panel where no method has two settings (esm_lite.figures.plot_median_band)."""
         if self.variant:
             return ":"
         return "-" if self.critic is None else CRITICS[self.critic][1]

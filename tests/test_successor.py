@@ -122,16 +122,46 @@ def test_one_successor_minibatch_steps_both_blocks_on_it():
     batch = make_batch(0)
     reference.block_step("psi", batch)
     reference.block_step("phi", batch)
-    loss = reference.actor_loss(batch)  # the actor step as Eq. (5) reads, back-propagated through everything
+    agent.update(batch)
+    assert same(params(reference.critic), params(agent.critic))
+    with pytest.raises(ValueError, match="this critic updates on 1 minibatches, got 2"):
+        agent.update(batch, make_batch(1))
+
+
+@pytest.mark.parametrize("kw", [dict(critic="successor", successor_batches=1), dict(critic="successor", successor_batches=1, twin_q=1, n_step=3),
+                                dict(critic="uvfa"), dict(critic="uvfa", twin_q=1, clip_uvfa=1, n_step=3)])
+def test_an_update_is_its_steps_written_out_and_the_actor_step_adds_no_critic_gradient(kw):
+    settings = TrainConfig.for_task("fetch-reach", hidden=16, layers=1, successor_dim=8, **kw)
+    torch.manual_seed(0)
+    agent = DDPG(OBS, GOAL, ACT, settings)
+    agent.obs_norm.update(np.random.default_rng(0).normal(size=(100, OBS)))
+    agent.goal_norm.update(np.random.default_rng(1).normal(size=(100, GOAL)))
+    reference = copy.deepcopy(agent)
+    rng = np.random.default_rng(7)
+    batch = make_batch(0) | {"n_obs": rng.normal(size=(B, OBS)).astype(np.float32),
+                             "n_rewards": (rng.random((B, 3)) < 0.3).astype(np.float32), "n_len": rng.integers(1, 4, B)}
+    if agent.successor:  # Alg. 1 lines 12-17: a psi step, then a phi step, each computing its own TD target
+        reference.block_step("psi", batch)
+        reference.block_step("phi", batch)
+    else:
+        loss = reference.critic_loss(batch)
+        reference.critic_opt.zero_grad()
+        loss.backward()
+        if settings.clip_uvfa:
+            torch.nn.utils.clip_grad_norm_([p for c in reference.critics for p in c.parameters()], settings.grad_clip)
+        reference.critic_opt.step()
+    critic_grads = [None if p.grad is None else p.grad.clone() for c in reference.critics for p in c.parameters()]
+    loss = reference.actor_loss(batch)  # Eq. (5), back-propagated through everything
     reference.actor_opt.zero_grad()
     loss.backward()
     reference.actor_opt.step()
     agent.update(batch)
-    assert same(params(reference.critic), params(agent.critic))
-    assert same(params(reference.actor), params(agent.actor))  # bitwise, though it skips the critic's weight gradients
-    assert all(p.requires_grad for p in agent.critic.parameters())  # the critic learns again in the next update
-    with pytest.raises(ValueError, match="this critic updates on 1 minibatches, got 2"):
-        agent.update(batch, make_batch(1))
+    for mine, theirs in ((agent.actor, reference.actor), *zip(agent.critics, reference.critics)):
+        assert same(params(mine), params(theirs))  # bitwise
+    # the critics hold the gradients of their own steps only: the actor step computed none for them
+    grads = [p.grad for c in agent.critics for p in c.parameters()]
+    assert [g is None for g in grads] == [g is None for g in critic_grads]
+    assert same([g for g in grads if g is not None], [g for g in critic_grads if g is not None])
 
 
 class Constant(torch.nn.Module):
