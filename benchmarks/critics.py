@@ -7,7 +7,8 @@ Runs, all HER with desired behaviour goals, task defaults otherwise, ``--steps``
 (default 5,000), seeds 0 .. ``--seeds``-1, under ``data/benchmarks/critics/TASK/VARIANT/seedK/``:
 
 - fetch-reach: ``uvfa-her``, ``successor-her_phi_state=current`` and ``successor-her_phi_state=next``;
-- fetch-push:  ``successor-her_action_l2=1.0_phi_state=current`` and ``..._phi_state=next``;
+- fetch-push:  ``successor-her_action_l2=1.0_phi_state=current_successor_batches=2`` and ``..._phi_state=next_successor_batches=2``
+  (the settings of fetch-push when they were measured: action L2 1.0, two successor minibatches);
 - fetch-reach, the pair matched as in ``benchmarks/fig3.py --matched`` (the same gradient bound and
   samples per update for both critics): ``uvfa-her_clip_uvfa=1`` and ``successor-her_successor_batches=1``.
 
@@ -44,8 +45,8 @@ def sweeps(folder: Path, steps: int, seeds: int) -> list[Sweep]:
     seeds = tuple(range(seeds))
     out = [Sweep(str(folder / "fetch-reach"), dict(task="fetch-reach", critic="uvfa", goals="her", steps=steps),
                  seeds=seeds)]
-    # fetch-push ran with action_l2 1.0, the task default when it was measured
-    fixed = {"fetch-reach": {}, "fetch-push": {"action_l2": 1.0}}
+    # fetch-push ran with action_l2 1.0 and two successor minibatches, the task defaults when it was measured
+    fixed = {"fetch-reach": {}, "fetch-push": {"action_l2": 1.0, "successor_batches": 2}}
     out += [Sweep(str(folder / task), dict(task=task, critic="successor", goals="her", steps=steps, **fixed[task]),
                   grid={"phi_state": ["current", "next"]}, seeds=seeds) for task in TASKS]
     # the matched pair of Fig. 3 (benchmarks/fig3.py --matched): the same gradient bound and samples per update

@@ -3,9 +3,10 @@
     nice -n 10 nohup python benchmarks/fig3.py [--steps 30000] [--stage 10000] [--seeds 3] [--matched] &
 
 Fig. 3 of the paper: the successor Q-net (Eq. (2)) against the UVFA critic, both with HER
-and desired behaviour goals, on FetchPush and FetchPickAndPlace. Each task is one sweep,
-``python -m esm_lite sweep --task TASK --goals her --grid critic=uvfa,successor``, into
-``data/fig3/TASK/CRITIC-her/seedK/``; every other setting is the task default.
+and desired behaviour goals, on FetchPush and FetchPickAndPlace. Each task and critic is one
+sweep, ``python -m esm_lite sweep --task TASK --critic CRITIC --goals her [--successor-batches 2]``,
+into ``data/fig3/TASK/uvfa-her/seedK/`` and ``data/fig3/TASK/successor-her_successor_batches=2/seedK/``;
+every other setting is the task default.
 
 ``--matched``: the comparison with the same gradient bound and the same samples per update for
 both critics (``--clip-uvfa 1 --successor-batches 1``: the UVFA critic's step bounded by
@@ -31,17 +32,18 @@ from esm_lite.sweep import Sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ("fetch-push", "fetch-pick-place")
+# the stored setting: only the successor critic clipped, on two minibatches per update (Alg. 1), given
+# explicitly since fetch-push's successor default is one minibatch (esm_lite.tasks)
+UNMATCHED = {"uvfa": {}, "successor": {"successor_batches": 2}}
 
 
 def sweeps(task: str, steps: int, seeds: int, data: Path = ROOT / "data", matched: bool = False) -> list[Sweep]:
     """The runs of one task: one sweep over both critics, or with ``matched`` one per critic
     (each with its matching setting, which names its folder)."""
     seeds = tuple(range(seeds))
-    if not matched:
-        return [Sweep(str(data / "fig3" / task), dict(task=task, goals="her", steps=steps),
-                      grid={"critic": ["uvfa", "successor"]}, seeds=seeds)]
-    return [Sweep(str(data / "fig3-matched" / task), dict(task=task, critic=critic, goals="her", steps=steps, **extra),
-                  seeds=seeds) for critic, extra in MATCHED.items()]
+    folder, setting = (data / "fig3-matched", MATCHED) if matched else (data / "fig3", UNMATCHED)
+    return [Sweep(str(folder / task), dict(task=task, critic=critic, goals="her", steps=steps, **extra),
+                  seeds=seeds) for critic, extra in setting.items()]
 
 
 def stages(steps: int, stage: int) -> list[int]:

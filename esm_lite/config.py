@@ -2,7 +2,8 @@
 
 ``TrainConfig.for_task(task, **overrides)`` starts from these defaults, applies the
 task's own defaults (``Task.train_defaults``, like a per-environment hyperparameter
-file) and then the caller's overrides, and checks every value.
+file, then ``Task.critic_defaults`` for the run's critic) and then the caller's
+overrides, and checks every value.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ class TrainConfig:
     """Settings of one run of Alg. 1 (DDPG settings from Table II)."""
 
     task: str = _f("fetch-reach", "task short name (see esm_lite.tasks.TASKS)")
-    critic: str = _f("uvfa", "critic: uvfa (Fig. 1(a)) or successor (Fig. 1(c), Eq. (2))", choices=("uvfa", "successor"))
+    critic: str = _f("uvfa", "critic: uvfa (Fig. 1(a)) or successor (Fig. 1(c), Eq. (2)); fetch-push takes successor by default (esm_lite.tasks), every other task uvfa", choices=("uvfa", "successor"))
     goals: str = _f("her", "behaviour-goal selector (see esm_lite.goals.SELECTORS)")
     steps: int = _f(5000, "budget of environment steps (training rollouts; evaluation not counted)", low=1)
     seed: int = _f(0, "random seed of networks, exploration, sampling and environment resets", low=0)
@@ -60,7 +61,7 @@ class TrainConfig:
     grad_clip: float = _f(1.0, "norm bound of each successor block's one-step gradient (the constrained update, Sec. V-B); with --clip-uvfa 1, of the UVFA critic's step too", low=0.0, low_open=True)
     # the two settings of a matched Fig. 3: the same gradient bound and the same samples for both critics
     clip_uvfa: int = _f(0, "1: the UVFA critic's gradient (both critics' together with --twin-q) is clipped to norm --grad-clip before each step, as each successor block's is; 0: not clipped, as in DDPG+HER (every run stored before this setting)", choices=(0, 1))
-    successor_batches: int = _f(2, "minibatches per successor update: 2, psi and phi each step on a minibatch of its own (Alg. 1 lines 12-17); 1: both on the same one, the samples a UVFA update sees", choices=(1, 2))
+    successor_batches: int = _f(2, "minibatches per successor update: 2, psi and phi each step on a minibatch of its own (Alg. 1 lines 12-17); 1: both on the same one, the samples a UVFA update sees (fetch-push's default with the successor critic)", choices=(1, 2))
     n: int = _f(128, "ESM: transitions sampled for the similarity matrix F (Alg. 2 line 1; Table I scope 32-256)", low=1)
     k: int = _f(16, "ESM: size of the diverse transition set U (Alg. 2 line 6; Table I scope 8-32)", low=1)
     k_g: int = _f(4, "ESM: behaviour goals kept per selection (Eq. (6); Table I scope 2-16)", low=1)
@@ -72,11 +73,17 @@ class TrainConfig:
 
     @classmethod
     def for_task(cls, task: str, **overrides) -> "TrainConfig":
-        """Defaults, then the task's defaults, then ``overrides`` (None values are ignored)."""
+        """Defaults, then the task's defaults, then ``overrides`` (None values are ignored).
+        The task's defaults for one critic (``Task.critic_defaults``, e.g. fetch-push's one
+        successor minibatch) apply only when that is the run's critic, given or by default."""
         from .tasks import get_task
 
-        values = dict(get_task(task).train_defaults)
-        values.update({k: v for k, v in overrides.items() if v is not None})
+        spec = get_task(task)
+        overrides = {k: v for k, v in overrides.items() if v is not None}
+        values = dict(spec.train_defaults)
+        critic = overrides.get("critic", values.get("critic", cls.critic))
+        values.update(spec.critic_defaults.get(critic, {}))
+        values.update(overrides)
         unknown = set(values) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"unknown settings {sorted(unknown)}; known: {[f.name for f in fields(cls)]}")

@@ -9,6 +9,7 @@ MPLBACKEND=Agg), so figures also show inline in a notebook.
 from __future__ import annotations
 
 import json
+import re
 from functools import partial
 from pathlib import Path
 
@@ -90,8 +91,9 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
     ax.set_ylim(*ylim)
     same = coinciding_medians(curves)
     if same:
-        ax.text(0.01, 0.98, "; ".join(" = ".join(style(m)["label"] for m in group) for group in same)
-                + ": the same median at every evaluation (drawn over each other)",
+        names = "; ".join(" = ".join(style(m)["label"] for m in group) for group in same)
+        ax.text(0.01, 0.98, names + (":\n" if len(names) > 30 else ": ") + "the same median at every evaluation "
+                "(drawn over each other)",
                 transform=ax.transAxes, ha="left", va="top", fontsize=7, color="0.25")
     if curves and all(not np.percentile(v, 75, axis=0).any() for _, v, _ in curves.values()):
         ax.text(0.5, 0.5, "every median and 25th-75th percentile is 0 at every evaluation",
@@ -329,8 +331,10 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
         window = max(1, round(window_steps / (x[1] - x[0]))) if window_steps and x[-1] > x[0] else 1
         curves[m] = (x, trailing_mean(v / scale, window), n)
     planned = fig2_budget(folder)
-    def is_esm(m):
-        return method(m) is not None and (method(m).critic, method(m).goals, method(m).variant) == ("successor", "esm", "")
+    def is_esm(m):  # the paper's ESM: no variant, or only the successor critic's minibatches named (fetch-push's
+        # stored runs from before its one-minibatch default, successor-esm_successor_batches=2)
+        return (method(m) is not None and (method(m).critic, method(m).goals) == ("successor", "esm")
+                and (method(m).variant == "" or re.fullmatch(r"successor_batches=\d", method(m).variant) is not None))
     panels = [("the paper's comparison: baselines on UVFA, ESM on the successor critic",
                [m for m in curves if m.startswith("uvfa-") or is_esm(m)]),
               ("on the successor critic (with this repository's ESM variant)",

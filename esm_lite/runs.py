@@ -123,9 +123,11 @@ class Run:
             differ = [f"{k}: {stored[k]!r} -> {v!r}" for k, v in config.to_dict().items()
                       if k not in RESUMABLE_CHANGES and stored[k] != v]
             if differ:
+                flags = " ".join(f"--{k.replace('_', '-')} {stored[k]}" for k, v in config.to_dict().items()
+                                 if k not in RESUMABLE_CHANGES and stored[k] != v)
                 raise ValueError(f"the run in {self.dir} was made with other settings ({'; '.join(differ)}); "
                                  "only --steps may change on resume (and the evaluation schedule: --eval-every, --cycles-per-epoch): "
-                                 "choose another --out")
+                                 f"to continue it, give its settings ({flags}), or choose another --out")
 
     def write_config(self, config: TrainConfig, wall_s: float, status: str, command: str | None = None) -> None:
         """config.json: settings and provenance; every invocation appends a session (its

@@ -69,6 +69,7 @@ class Task:
     description: str
     env_kwargs: dict = field(default_factory=dict)
     train_defaults: dict = field(default_factory=dict)  # per-task overrides of TrainConfig
+    critic_defaults: dict = field(default_factory=dict)  # critic -> overrides that hold with that critic only
     goal_blocks: int = 1  # the goal is this many equal parts (blocks), each to be within delta_g
 
     def make_env(self) -> gym.Env:
@@ -165,13 +166,15 @@ def _maze(env_id: str, maze_map, description: str, **train_defaults) -> dict:
     )
 
 
-def _fetch(env_id: str, description: str, goal_blocks: int = 1, **train_defaults) -> dict:
+def _fetch(env_id: str, description: str, goal_blocks: int = 1, critic_defaults: dict | None = None,
+           **train_defaults) -> dict:
     return dict(
         env_id=env_id,
         distance_threshold=0.05,
         end_on_success=False,
         description=description,
         train_defaults=train_defaults,
+        critic_defaults=critic_defaults or {},
         goal_blocks=goal_blocks,
     )
 
@@ -232,8 +235,13 @@ TASKS: dict[str, Task] = {
             "FetchReach-v4", "Fetch arm: move the gripper to a goal position",
             hidden=64, cycles_per_epoch=5, updates_per_cycle=80, action_l2=1.0,  # 1.0: faster than 0.1 here
         ),
+        # The successor critic with one minibatch per update (the matched Fig. 3 setting): the push
+        # default since round 16's held-out check, stated before its results (data/RESULTS.md): it
+        # reached test success 0.9 by 150,000 steps on 3 of 3 held-out seeds (5 of 6 with seeds 0-2),
+        # the matched UVFA critic on none. Runs stored before it took the UVFA critic by default.
         "fetch-push": _fetch(
             "FetchPush-v4", "Fetch arm: push a block to a goal on the table",
+            critic="successor", critic_defaults={"successor": {"successor_batches": 1}},
         ),
         "fetch-pick-place": _fetch(
             "FetchPickAndPlace-v4", "Fetch arm: pick a block and place it at a goal, maybe in the air",

@@ -39,3 +39,17 @@ def test_task_defaults_apply_and_overrides_win():
     assert TrainConfig.for_task("point-umaze", gamma=0.98, twin_q=None).gamma == 0.98  # None: not given
     with pytest.raises(ValueError, match="unknown settings \\['gama'\\]"):
         TrainConfig.for_task("point-umaze", gama=0.9)
+
+
+def test_critic_defaults_hold_with_their_critic_only():
+    push = TrainConfig.for_task("fetch-push")  # the matched successor critic (data/RESULTS.md, round 16)
+    assert (push.critic, push.successor_batches) == ("successor", 1)
+    uvfa = TrainConfig.for_task("fetch-push", critic="uvfa")  # the successor setting is not carried over
+    assert (uvfa.critic, uvfa.successor_batches, uvfa.clip_uvfa) == ("uvfa", 2, 0)
+    assert TrainConfig.for_task("fetch-push", successor_batches=2).successor_batches == 2  # an override wins
+    assert TrainConfig.for_task("fetch-push", critic="successor").successor_batches == 1
+    pick = TrainConfig.for_task("fetch-pick-place")  # only push changed
+    assert (pick.critic, pick.successor_batches) == ("uvfa", 2)
+    assert TrainConfig.for_task("fetch-pick-place", critic="successor").successor_batches == 2
+    with pytest.raises(ValueError, match="--successor-batches sets the successor critic"):
+        TrainConfig.for_task("fetch-push", critic="uvfa", successor_batches=1)

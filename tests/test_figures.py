@@ -80,7 +80,10 @@ def test_trailing_mean_averages_each_row_over_its_last_points():
 
 def test_fetch_explore_draws_how_often_the_block_moved(tmp_path):
     from esm_lite.figures import fetch_explore
-    for name, share in (("uvfa-her", 0.02), ("uvfa-omega", 0.2)):
+    # ESM stored with two minibatches (push's setting before its one-minibatch default) is still the paper's ESM;
+    # a variant of another setting (successor-esm_k=8) is not
+    for name, share in (("uvfa-her", 0.02), ("uvfa-omega", 0.2), ("successor-esm_successor_batches=2", 0.1),
+                        ("successor-esm_k=8", 0.1)):
         for seed in range(3):
             folder = tmp_path / "fig2" / "fetch-push" / name / f"seed{seed}"
             folder.mkdir(parents=True)
@@ -96,6 +99,9 @@ def test_fetch_explore_draws_how_often_the_block_moved(tmp_path):
     omega = [line for line in ax.get_lines() if "OMEGA" in line.get_label()][0]
     assert abs(omega.get_ydata()[-1] - 0.2) < 0.03  # the 5,000-step mean of 0, 0.4, 0, 0.4, ...
     assert "3 seeds" in ax.get_title()
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert any("ESM (successor) [successor_batches=2]" in label for label in labels)
+    assert not any("k=8" in label for label in labels)
     with pytest.raises(FileNotFoundError):
         fetch_explore(data=tmp_path / "none")
 

@@ -215,7 +215,7 @@ def test_existing_run_needs_resume_and_same_settings(tmp_path):
     before = (tmp_path / "run" / "progress.csv").read_text()
     with pytest.raises(ValueError, match="pass --resume to continue it, or choose another --out"):
         train(tiny_config(steps=100), tmp_path / "run", progress_bar=False)
-    with pytest.raises(ValueError, match="only --steps may change on resume"):
+    with pytest.raises(ValueError, match="only --steps may change on resume.*to continue it, give its settings \\(--seed 0\\)"):
         train(tiny_config(steps=100, seed=4), tmp_path / "run", resume=True, progress_bar=False)
     with pytest.raises(ValueError, match="drop --resume"):
         train(tiny_config(steps=100), tmp_path / "nothing", resume=True, progress_bar=False)
