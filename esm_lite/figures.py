@@ -66,8 +66,7 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
     used = set()
     bases = [(m.goals, m.critic) for m in map(method, curves) if m is not None]
     one_each = len(bases) == len(set(bases))  # no method in the panel with two settings
-    ends = [int(steps[-1]) for steps, _, _ in curves.values()]
-    unequal = bool(ends) and min(ends) < 0.95 * max(ends)  # not the few steps by which maze step grids differ
+    unequal = ends_apart(curves)
     for i, (name, (steps, values, n_seeds)) in enumerate(curves.items()):
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
@@ -126,7 +125,14 @@ def budget(curves: dict) -> int:
 def budget_text(curves: dict) -> str:
     """The last step of a panel's curves: "150,000", or "100,000-117,000" where they end more than 5 % apart."""
     ends = sorted(int(steps[-1]) for steps, _, _ in curves.values())
-    return f"{ends[-1]:,}" if ends[0] >= 0.95 * ends[-1] else f"{ends[0]:,}-{ends[-1]:,}"
+    return f"{ends[0]:,}-{ends[-1]:,}" if ends_apart(curves) else f"{ends[-1]:,}"
+
+
+def ends_apart(curves: dict) -> bool:
+    """Whether a panel's curves end more than 5 % apart in env steps (not the few steps by
+    which the step grids of maze runs differ)."""
+    ends = [int(steps[-1]) for steps, _, _ in curves.values()]
+    return bool(ends) and min(ends) < 0.95 * max(ends)
 
 
 def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matched: bool = False):
