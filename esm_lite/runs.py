@@ -129,6 +129,17 @@ class Run:
                                  "only --steps may change on resume (and the evaluation schedule: --eval-every, --cycles-per-epoch): "
                                  f"to continue it, give its settings ({flags}), or choose another --out")
 
+    def check_can_continue(self, steps: int) -> None:
+        """Refuse to continue to ``steps`` a run whose progress has no checkpoint.pt (checkpoints
+        stay out of git, so a clone or another machine has only the curves): continuing would
+        silently start it again and overwrite its stored rows."""
+        done = self.steps_done()
+        if 0 < done < steps and not self.checkpoint_path.exists():
+            raise ValueError(f"the run in {self.dir} holds {done:,} env steps but no checkpoint.pt (checkpoints "
+                             "are not committed), so it cannot be continued to "
+                             f"{steps:,}: to run it again from the start (the same seed gives the same rows), "
+                             f"move or delete that folder first (rm -r {self.dir})")
+
     def write_config(self, config: TrainConfig, wall_s: float, status: str, command: str | None = None) -> None:
         """config.json: settings and provenance; every invocation appends a session (its
         ``command``: by default the command line of this process)."""

@@ -117,6 +117,8 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
         job = Job(config, Path(out) / setting_name(config, named) / f"seed{seed}")
         if job.action != "start":
             Run(job.out).check_can_start(config, resume=True)  # the same settings, or an error
+            if job.action == "resume":
+                Run(job.out).check_can_continue(config.steps)  # its checkpoint, or an error
         jobs.append(job)
     return jobs
 

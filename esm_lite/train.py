@@ -287,6 +287,8 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     config.validate()
     run = Run(out)
     run.check_can_start(config, resume)
+    if resume:
+        run.check_can_continue(config.steps)
     # a smaller budget than the run was made with, and fewer steps than it holds (a maze run that
     # ended past its own --steps resumes as it is): on Fetch its buffer would not even fit
     if resume and config.steps < run.stored_settings()["steps"] and run.steps_done() > config.steps:

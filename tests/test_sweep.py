@@ -122,6 +122,16 @@ def test_existing_folder_with_other_settings_is_refused(tmp_path):
         plan(dict(TINY), {}, [0], out)
 
 
+def test_plan_refuses_to_continue_a_run_without_its_checkpoint(tmp_path):
+    out = tmp_path / "sweep"
+    job = plan(dict(TINY), {}, [0], out)[0]
+    train(job.config, job.out, progress_bar=False)
+    (job.out / "checkpoint.pt").unlink()
+    assert plan(dict(TINY), {}, [0], out)[0].action == "skip"  # finished at this budget: drawn as it is
+    with pytest.raises(ValueError, match="no checkpoint.pt.*cannot be continued to 800"):
+        plan({**TINY, "steps": 800}, {}, [0], out)
+
+
 def test_held_share_counts_evaluations_after_the_first_success():
     rows = [{"test_success": v, "env_steps": i} for i, v in enumerate([0.0, 0.9, 1.0, 0.5, 0.9])]
     assert held_share(rows) == pytest.approx(2 / 3)

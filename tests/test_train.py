@@ -222,6 +222,18 @@ def test_existing_run_needs_resume_and_same_settings(tmp_path):
     assert (tmp_path / "run" / "progress.csv").read_text() == before
 
 
+def test_run_without_its_checkpoint_is_refused_not_restarted(tmp_path):
+    """A cloned run folder has its curves but no checkpoint.pt: continuing it must stop with the
+    fix, never silently start again over its stored rows."""
+    run = train(tiny_config(steps=200), tmp_path / "run", progress_bar=False)
+    run.checkpoint_path.unlink()
+    before = run.progress_path.read_text()
+    with pytest.raises(ValueError, match="holds 200 env steps but no checkpoint.pt.*rm -r"):
+        train(tiny_config(steps=400), tmp_path / "run", resume=True, progress_bar=False)
+    assert run.progress_path.read_text() == before
+    train(tiny_config(steps=200), tmp_path / "run", resume=True, progress_bar=False)  # nothing to continue: fine
+
+
 def test_agent_learns_something_on_fetch_reach(tmp_path):
     """A short run must move test success above a random policy's (0 on FetchReach)."""
     run = train(TrainConfig.for_task("fetch-reach", steps=2000, seed=0, updates_per_cycle=40),
