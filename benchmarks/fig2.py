@@ -29,6 +29,7 @@ import csv
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -63,20 +64,28 @@ def sweeps(task: str, steps: int, seeds, successor_baselines: bool, data: Path |
     return plan
 
 
+def method_name(sweep: Sweep, goals: str) -> str:
+    """``CRITIC-GOALS``: a method of the plan, as its folder names begin."""
+    return f"{sweep.settings['critic']}-{goals}"
+
+
 def run_all(task: str, steps: int, seeds, successor_baselines: bool, methods=None, workers=None,
             variants: bool = False, settings: dict | None = None) -> None:
     """Train every missing run and continue every incomplete one, seed-major (every method
     for seed 0, then seed 1, ...); ``methods`` restricts the plan to those folder names."""
     declared = sweeps(task, steps, seeds, successor_baselines, variants=variants, settings=settings)
+    if methods:  # a method is CRITIC-GOALS, its folder name without the fixed settings
+        known = {method_name(s, g) for s in declared for g in s.grid["goals"]}
+        if set(methods) - known:
+            raise ValueError(f"--methods {' '.join(sorted(set(methods) - known))}: not in this plan, whose "
+                             f"methods are {', '.join(sorted(known))}")
+        # restricted before planning, so the other methods' stored folders are not checked
+        declared = [replace(s, grid={"goals": [g for g in s.grid["goals"] if method_name(s, g) in methods]})
+                    for s in declared]
+        declared = [s for s in declared if s.grid["goals"]]
     for s in declared:
         print(s.command(), flush=True)
     jobs = sorted((j for s in declared for j in s.jobs()), key=lambda j: j.config.seed)
-    if methods:  # the method's folder name without the fixed settings (successor-esm_noise_beta=1.0: successor-esm)
-        unknown = set(methods) - {j.out.parent.name.partition("_")[0] for j in jobs}
-        if unknown:
-            raise ValueError(f"--methods {' '.join(sorted(unknown))}: not in this plan, whose methods are "
-                             + ", ".join(sorted({j.out.parent.name.partition('_')[0] for j in jobs})))
-        jobs = [j for j in jobs if j.out.parent.name.partition("_")[0] in methods]
     failed = run_sweep(jobs, workers=workers, progress_bar=sys.stderr.isatty())
     if failed:
         raise RuntimeError("; ".join(f"{job.out}: {error}" for job, error in failed))
@@ -90,11 +99,12 @@ def update_ms(task: str, critic: str, repeats: int = 30) -> float:
     env = t.make_env()
     agent = make_agent(config, env)
     space, T = env.observation_space, env.spec.max_episode_steps
-    buffer = EpisodeBuffer(4, T, space["observation"].shape[0], space["desired_goal"].shape[0], agent.act_dim)
+    g = space["desired_goal"].shape[0]
+    buffer = EpisodeBuffer(4, T, space["observation"].shape[0], g, agent.act_dim)
     rng = np.random.default_rng(0)
     for _ in range(4):
         obs = rng.normal(size=(T + 1, space["observation"].shape[0]))
-        buffer.store_episode(obs, obs[:, :2], rng.uniform(-1, 1, (T, agent.act_dim)), obs[-1, :2], obs[-1, :2], False)
+        buffer.store_episode(obs, obs[:, :g], rng.uniform(-1, 1, (T, agent.act_dim)), obs[-1, :g], obs[-1, :g], False)
     batches = lambda: [buffer.sample(config.batch_size, rng, config.relabel_prob, t, n_step=config.n_step)  # noqa: E731
                        for _ in range(agent.batches_per_update)]
     agent.update(*batches())
@@ -106,16 +116,19 @@ def update_ms(task: str, critic: str, repeats: int = 30) -> float:
 
 def estimate(task: str, steps: int, seeds, successor_baselines: bool) -> None:
     """Cost of the plan: cycles x updates per cycle x measured update time, for full-length
-    rollouts (HER) and for short behaviour-goal rollouts (the other selectors end early)."""
+    rollouts (HER) and for short behaviour-goal rollouts (the other selectors end early on the mazes)."""
     config = TrainConfig.for_task(task)
-    T = get_task(task).make_env().spec.max_episode_steps
+    t = get_task(task)
+    T = t.make_env().spec.max_episode_steps
     ms = {c: update_ms(task, c) for c in ("uvfa", "successor")}
     print(f"{task}: {config.updates_per_cycle} updates per cycle of {config.episodes_per_cycle} rollouts "
           f"(<= {T} steps each); update {ms['uvfa']:.1f} ms (UVFA), {ms['successor']:.1f} ms (successor) now")
     total = 0.0
-    for method, goals, critic in [(j.out.parent.name, j.config.goals, j.config.critic)
-                                  for s in sweeps(task, steps, [0], successor_baselines) for j in s.jobs()]:
-        length = T if goals == "her" else T / 6  # assumed mean rollout length
+    # the methods of the plan, named without checking the stored folders (an estimate starts nothing)
+    for method, goals, critic in [(method_name(s, goals), goals, s.settings["critic"])
+                                  for s in sweeps(task, steps, [0], successor_baselines) for goals in s.grid["goals"]]:
+        # assumed mean rollout length: a behaviour-goal rollout ends at its goal only where the task ends on success
+        length = T if goals == "her" or not t.end_on_success else T / 6
         cycles = steps / (config.episodes_per_cycle * length)
         seconds = cycles * config.updates_per_cycle * ms[critic] / 1e3
         total += seconds * len(seeds)
