@@ -20,7 +20,10 @@ with --successor-baselines the baselines on the successor critic too (successor-
 They are sweep declarations (the ``python -m esm_lite sweep`` commands are printed), run
 seed-major (every method for seed 0, then seed 1, ...) on a pool of --workers processes,
 so an interrupted session leaves complete comparisons; re-running continues where it
-stopped, and a larger --steps extends finished runs.
+stopped, and a larger --steps extends finished runs where their checkpoint.pt is there
+(checkpoints are not committed; in a fresh clone the plan names the runs to delete and run again).
+On fetch-push the ESM runs of 30,000 steps stored before the one-minibatch default are
+successor-esm_successor_batches=2, drawn beside any successor-esm run as their own line.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""Fig. 3 (lite) runs, declared as sweeps; safe to re-run across sessions.
+"""Fig. 3 (lite) runs, declared as sweeps; safe to re-run: finished runs are skipped.
 
-    nice -n 10 nohup python benchmarks/fig3.py [--steps 30000] [--stage 10000] [--seeds 3] [--matched] &
+    nice -n 10 nohup python benchmarks/fig3.py [--steps 20000] [--stage 10000] [--seeds 3] [--matched --steps 150000] &
 
 Fig. 3 of the paper: the successor Q-net (Eq. (2)) against the UVFA critic, both with HER
 and desired behaviour goals, on FetchPush and FetchPickAndPlace. Each task and critic is one
@@ -16,8 +16,9 @@ minibatch a UVFA update sees), into ``data/fig3-matched/TASK/``; drawn by
 critic clipped, on two minibatches per update (Alg. 1).
 
 Runs are brought forward in stages of ``--stage`` env steps: every run of every task to
-one stage before any goes to the next (a larger ``--steps`` extends a finished run), so
-an interrupted campaign leaves comparable curves. Budget estimate on this 2-core machine:
+one stage before any goes to the next (a larger ``--steps`` extends a finished run where its
+``checkpoint.pt`` is there; checkpoints are not committed, so in a fresh clone the plan names the
+runs to delete and run again), so an interrupted campaign leaves comparable curves. Budget estimate on this 2-core machine:
 a fetch-push epoch (1,000 env steps, 400 updates) costs about 5 s of one core with UVFA
 and about 1.5x that with the successor critic.
 """
@@ -55,7 +56,8 @@ def stages(steps: int, stage: int) -> list[int]:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=30_000, help="env steps per run (the Fig. 3 lite budget)")
+    parser.add_argument("--steps", type=int, default=20_000,
+                        help="env steps per run (default: the stored setting's budget; the matched runs took 150000)")
     parser.add_argument("--stage", type=int, default=10_000, help="env steps per stage (all runs reach one before the next)")
     parser.add_argument("--seeds", type=int, default=3, help="seeds 0 .. seeds-1 per task and critic")
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), help="tasks to run")

@@ -8,7 +8,8 @@ from .config import TrainConfig, _flag
 from .figures import DATA, FIGURES, save
 from .train import config_fields, train
 
-RUN_IDENTITY = ("task", "critic", "goals", "steps", "seed")
+# the settings no task sets a default for (a task may set the critic: fetch-push takes the successor critic)
+NOT_TASK_SET = ("task", "goals", "steps", "seed")
 
 
 def _add_settings(parser: argparse.ArgumentParser, exclude=()) -> None:
@@ -18,7 +19,7 @@ def _add_settings(parser: argparse.ArgumentParser, exclude=()) -> None:
             continue
         kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
         default = f" (default: {f.default})"
-        if f.name not in RUN_IDENTITY:
+        if f.name not in NOT_TASK_SET:
             default = f" (default: {f.default}, unless the task sets its own)"
         parser.add_argument(f"--{_flag(f.name)}", dest=f.name, type=kind, default=None,
                             choices=f.metadata.get("choices"), help=f.metadata["help"] + default)

@@ -10,7 +10,9 @@ selector, and every setting the command gave (grid or fixed, but for ``--steps``
 ``uvfa-her_hidden=256_polyak=0.99``. A job whose
 folder holds a finished run of that budget is skipped, an interrupted one is continued
 from its checkpoint (as ``train --resume``), a missing one is started; so the same
-command run again does no finished work again, and a larger ``--steps`` extends them. An
+command run again does no finished work again, and a larger ``--steps`` extends them where their
+``checkpoint.pt`` is there (checkpoints are not committed: a clone's stored runs are read and drawn,
+and the plan refuses to continue them, naming the folders to delete and run again). An
 interrupted run that already holds more env steps than ``--steps`` (a staged campaign stopped
 past a stage) is left as it is: a run is never cut back.
 
@@ -107,7 +109,7 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
     for key in grid:
         if settings.get(key) is not None:
             raise ValueError(f"{key} is both a fixed setting (--{key.replace('_', '-')}) and a --grid key; give it once")
-    jobs = []
+    jobs, stuck = [], []
     for seed, combo in itertools.product(seeds, list(itertools.product(*grid.values())) if grid else [()]):
         # seed-major: an interrupted sweep leaves every setting with the same seeds done
         point = {**{k: v for k, v in settings.items() if v is not None}, **dict(zip(grid, combo))}
@@ -118,8 +120,16 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
         if job.action != "start":
             Run(job.out).check_can_start(config, resume=True)  # the same settings, or an error
             if job.action == "resume":
-                Run(job.out).check_can_continue(config.steps)  # its checkpoint, or an error
+                try:  # its checkpoint, or one error naming every run that cannot be continued
+                    Run(job.out).check_can_continue(config.steps)
+                except ValueError:
+                    stuck.append(job.out)
         jobs.append(job)
+    if stuck:
+        raise ValueError(f"{len(stuck)} run(s) of this sweep hold progress but no checkpoint.pt (checkpoints are not "
+                         "committed), so they cannot be continued: give a --steps they already hold to use them "
+                         "as they are, or, to run them again from the start (the same seed gives the same rows), "
+                         "move or delete their folders first: " + " ".join(str(p) for p in stuck))
     return jobs
 
 

@@ -42,7 +42,7 @@ def test_task_defaults_apply_and_overrides_win():
 
 
 def test_critic_defaults_hold_with_their_critic_only():
-    push = TrainConfig.for_task("fetch-push")  # the matched successor critic (data/RESULTS.md, round 16)
+    push = TrainConfig.for_task("fetch-push")  # the matched successor critic (data/RESULTS.md, round 17)
     assert (push.critic, push.successor_batches) == ("successor", 1)
     uvfa = TrainConfig.for_task("fetch-push", critic="uvfa")  # the successor setting is not carried over
     assert (uvfa.critic, uvfa.successor_batches, uvfa.clip_uvfa) == ("uvfa", 2, 0)

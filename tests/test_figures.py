@@ -148,7 +148,8 @@ def test_the_matched_fig3_tells_the_critics_apart_and_gives_each_its_steps(tmp_p
     write_runs(tmp_path, "fetch-push", "uvfa-her_clip_uvfa=1", 2, [1000, 2000], figure="fig3-matched")
     write_runs(tmp_path, "fetch-push", "successor-her_successor_batches=1", 2, [1000, 2000, 3000], figure="fig3-matched")
     for run in (tmp_path / "fig3-matched" / "fetch-push").glob("*/seed*"):
-        settings = TrainConfig.for_task("fetch-push", batch_size=128 if "uvfa" in run.parent.name else 256).to_dict()
+        critic = "uvfa" if "uvfa" in run.parent.name else "successor"
+        settings = TrainConfig.for_task("fetch-push", critic=critic, batch_size=128 if critic == "uvfa" else 256).to_dict()
         (run / "config.json").write_text(json.dumps({"settings": settings}))
     ax = fig3(data=tmp_path, matched=True).axes[0]
     assert "3x256, batch 128, 40 updates per 2 rollouts (2 runs); 3x256, batch 256, 40 updates per 2 rollouts (2 runs)" in ax.get_title()

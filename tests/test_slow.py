@@ -23,8 +23,10 @@ def test_esm_run_resumed_equals_uninterrupted_with_its_default_settings(tmp_path
     assert (resumed.dir / "rollouts.csv").read_text() == (full.dir / "rollouts.csv").read_text()
 
 
-def test_fetch_push_in_subprocesses_equals_in_process(tmp_path):
-    """fetch-push with its defaults for 2,000 steps: --num-envs 2 gives the rows of --num-envs 1."""
-    here = train(TrainConfig.for_task("fetch-push", steps=2000), tmp_path / "here", progress_bar=False)
-    apart = train(TrainConfig.for_task("fetch-push", steps=2000, num_envs=2), tmp_path / "apart", progress_bar=False)
+@pytest.mark.parametrize("critic", ["successor", "uvfa"])  # fetch-push's default, and the UVFA critic
+def test_fetch_push_in_subprocesses_equals_in_process(tmp_path, critic):
+    """fetch-push for 2,000 steps: --num-envs 2 gives the rows of --num-envs 1."""
+    here = train(TrainConfig.for_task("fetch-push", critic=critic, steps=2000), tmp_path / "here", progress_bar=False)
+    apart = train(TrainConfig.for_task("fetch-push", critic=critic, steps=2000, num_envs=2), tmp_path / "apart",
+                  progress_bar=False)
     assert rows(apart) == rows(here)

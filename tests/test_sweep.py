@@ -128,7 +128,7 @@ def test_plan_refuses_to_continue_a_run_without_its_checkpoint(tmp_path):
     train(job.config, job.out, progress_bar=False)
     (job.out / "checkpoint.pt").unlink()
     assert plan(dict(TINY), {}, [0], out)[0].action == "skip"  # finished at this budget: drawn as it is
-    with pytest.raises(ValueError, match="no checkpoint.pt.*cannot be continued to 800"):
+    with pytest.raises(ValueError, match="1 run\\(s\\) of this sweep hold progress but no checkpoint.pt.*seed0"):
         plan({**TINY, "steps": 800}, {}, [0], out)
 
 
