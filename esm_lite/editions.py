@@ -140,11 +140,12 @@ def _time(stamp: str) -> datetime:
     return datetime.fromisoformat(stamp.replace("Z", "+00:00"))
 
 
-def timings_markdown(nb, seconds: float, machine: str) -> str:
-    """The text of a notebook's ``timings`` cell: its measured time at teaching scale per section."""
+def timings_markdown(nb, seconds: float, machine: str, busy: str = "") -> str:
+    """The text of a notebook's ``timings`` cell: its measured time at teaching scale per section;
+    ``busy`` says what else ran on the machine (the times are then an upper bound)."""
     rows = "\n".join(f"| {heading} | {s / 60:.1f} min |" for heading, s in section_times(nb))
     return (f"**Time at teaching scale** (measured by `python -m esm_lite notebooks executed` on {machine}, "
-            f"{time.strftime('%Y-%m-%d')}): {seconds / 60:.1f} min for the whole notebook, per section:\n\n"
+            f"{time.strftime('%Y-%m-%d')}{busy}): {seconds / 60:.1f} min for the whole notebook, per section:\n\n"
             f"| section | time |\n|---|---|\n{rows}")
 
 
@@ -170,6 +171,7 @@ def build(edition: str, only=None, folder: Path = NOTEBOOKS) -> list[Path]:
         if only and not any(src.name.startswith(o) for o in only):
             continue
         nb = nbformat.read(src, as_version=4)
+        load = os.getloadavg()[0]  # other work on the machine as the notebook starts
         start = time.perf_counter()
         out_nb = student(nb) if edition == "student" else executed(nb, cwd=src.parent)
         took = time.perf_counter() - start
@@ -177,7 +179,9 @@ def build(edition: str, only=None, folder: Path = NOTEBOOKS) -> list[Path]:
             from .runs import machine_info
 
             m = machine_info()
-            text = timings_markdown(out_nb, took, f"a {m['cpus']}-core machine ({m['platform']}, torch {m['torch']})")
+            busy = (f", with other work keeping the cores busy (load {load:.1f} at the start): an upper bound"
+                    if load > 0.5 * m["cpus"] else "")
+            text = timings_markdown(out_nb, took, f"a {m['cpus']}-core machine ({m['platform']}, torch {m['torch']})", busy)
             if _set_timings(out_nb, text) and _set_timings(nb, text):
                 nbformat.write(nb, src)
                 student_path = edition_path(src, "student")

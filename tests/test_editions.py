@@ -83,4 +83,5 @@ def test_timings_cell_gets_the_measured_times():
     text = editions.timings_markdown(nb, 95.0, "a test machine")
     assert "1.6 min for the whole notebook" in text and "| 1. Only | 1.5 min |" in text
     assert editions._set_timings(nb, text) and nb.cells[0].source == text
+    assert "busy (load 3.0" in editions.timings_markdown(nb, 95.0, "a test machine", ", with other work keeping the cores busy (load 3.0 at the start): an upper bound")
     assert not editions._set_timings(new_notebook(cells=[new_code_cell("y")]), text)
