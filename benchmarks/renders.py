@@ -63,7 +63,8 @@ def push_strip(run_dir: Path, tests: int = 20) -> dict:
     k = max((i for i in range(tests) if reached[i]), key=lambda i: start_cm[i], default=0)
     seed = 10_000 + k
     frames = render.episode("fetch-push", greedy_policy(agent), seed=seed, every=5, distance=1.0)
-    fig = render.strip(frames, f"fetch-push: a {'UVFA' if config.critic == 'uvfa' else 'successor'}+HER agent trained here for {int(rows[-1]['env_steps']):,} env steps "
+    critic = "UVFA" if config.critic == "uvfa" else "successor"
+    fig = render.strip(frames, f"fetch-push: a {critic}+HER agent trained here for {int(rows[-1]['env_steps']):,} env steps "
                                f"(seed {config.seed}) succeeds from {sum(reached)} of {tests} test resets; shown: "
                                f"reset seed {seed}, block {start_cm[k]:.0f} cm from the goal (red) at the start")
     fig.savefig(OUT / "fetch-push-trained.png", dpi=100)
