@@ -129,6 +129,15 @@ class Run:
                                  "only --steps may change on resume (and the evaluation schedule: --eval-every, --cycles-per-epoch): "
                                  f"to continue it, give its settings ({flags}), or choose another --out")
 
+    def resume_command(self, steps: int) -> str:
+        """The ``train --resume`` command that continues this run alone to ``steps``, with every
+        stored setting that differs from its task's default (a sweep's flags would rename its folder)."""
+        stored = self.stored_settings()
+        defaults = TrainConfig.for_task(stored["task"]).to_dict()
+        flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in stored.items()
+                         if k not in ("steps", "device") and k in defaults and v != defaults[k])
+        return f"python -m esm_lite train --resume --out {self.dir} --task {stored['task']} {flags} --steps {steps}"
+
     def check_can_continue(self, steps: int) -> None:
         """Refuse to continue to ``steps`` a run whose progress has no checkpoint.pt (checkpoints
         stay out of git, so a clone or another machine has only the curves): continuing would

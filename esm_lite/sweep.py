@@ -118,7 +118,11 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
         named = set(grid) | {k for k, v in settings.items() if v is not None and k != "task"}
         job = Job(config, Path(out) / setting_name(config, named) / f"seed{seed}")
         if job.action != "start":
-            Run(job.out).check_can_start(config, resume=True)  # the same settings, or an error
+            try:  # the same settings, or an error
+                Run(job.out).check_can_start(config, resume=True)
+            except ValueError as err:  # in a sweep, the flags that error names would rename the folder
+                raise ValueError(f"{err}. In a sweep those flags also rename the run folder: to continue this run "
+                                 f"alone, use {Run(job.out).resume_command(config.steps)}") from None
             if job.action == "resume":
                 try:  # its checkpoint, or one error naming every run that cannot be continued
                     Run(job.out).check_can_continue(config.steps)

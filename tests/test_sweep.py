@@ -1,14 +1,15 @@
 """The sweep command: grids of runs on a local pool or on Ray, skip, resume, refusal, report."""
 import csv
 import json
+from pathlib import Path
 
 import pytest
 
-from esm_lite.cli import main
+from esm_lite.cli import build_parser, main
 from esm_lite.config import TrainConfig
-from esm_lite.runs import invocation, read_progress
+from esm_lite.runs import Run, invocation, read_progress
 from esm_lite.sweep import held_share, parse_grid, plan, report, run_sweep, setting_name, summarize_run
-from esm_lite.train import train
+from esm_lite.train import config_fields, train
 
 # a few hundred steps of point-umaze: one epoch of 2 rollouts of up to 300 steps
 TINY = dict(task="point-umaze", steps=400, cycles_per_epoch=1, updates_per_cycle=5, batch_size=32,
@@ -118,8 +119,16 @@ def test_existing_folder_with_other_settings_is_refused(tmp_path):
     config = json.loads((job.out / "config.json").read_text())
     config["settings"]["batch_size"] = 64  # as if another command had made it
     (job.out / "config.json").write_text(json.dumps(config))
-    with pytest.raises(ValueError, match="batch_size: 64 -> 32"):
+    with pytest.raises(ValueError, match="batch_size: 64 -> 32") as refused:
         plan(dict(TINY), {}, [0], out)
+    # the advice is a train command that continues that run as it was made (a sweep's flags would rename it)
+    command = str(refused.value).split("alone, use ")[1].split()
+    assert command[:4] == ["python", "-m", "esm_lite", "train"]
+    args = build_parser().parse_args(command[3:])
+    settings = {f.name: getattr(args, f.name) for f in config_fields()}
+    advised = TrainConfig.for_task(settings.pop("task"), **settings)
+    assert args.resume and Path(args.out) == job.out and advised.batch_size == 64
+    Run(job.out).check_can_start(advised, resume=True)  # accepted: the stored settings
 
 
 def test_plan_refuses_to_continue_a_run_without_its_checkpoint(tmp_path):
