@@ -7,6 +7,7 @@
     python benchmarks/fig2.py run --variants            # also this repository's esm-relative
     python benchmarks/fig2.py run --task point-medium --steps 20000   # the earlier lite figure's maze
     python benchmarks/fig2.py report                    # the benchmark table (from data/ only)
+    python benchmarks/fig2.py moved --task fetch-push   # how often each method's rollouts moved the block
     python benchmarks/fig2.py collapse                  # where ESM's behaviour goals lie, per seed
     python benchmarks/fig2.py psi                       # how much psi varies at the end of each ESM run
     python benchmarks/fig2.py where-u                   # where U, the candidates and the goals lie, per seed
@@ -199,6 +200,39 @@ def report(task: str) -> None:
               + " ".join(f"{x:.1f}" for x in last_test(task, method)))
 
 
+def moved(task: str, methods=None, window: int = 20_000, until: int | None = None) -> None:
+    """On a Fetch task, per method and window of ``window`` env steps up to ``until`` (default:
+    the steps every run of these methods holds): each seed's share of training rollouts that
+    moved the block (progress.csv goal_moved, the epochs' mean), and the median over seeds; then
+    each seed's first evaluation at test success >= 0.5 and its mean test success over the last
+    5 evaluations up to ``until``."""
+    folders = sorted(p for p in (DATA / task).iterdir() if p.is_dir() and (methods is None or p.name in methods))
+    if methods and set(methods) - {p.name for p in folders}:
+        raise ValueError(f"--methods {' '.join(sorted(set(methods) - {p.name for p in folders}))}: no such folder "
+                         f"under {DATA / task}")
+    runs = {f.name: [(p.parent.name, r) for p, r in ((p, read_progress(p)) for p in sorted(f.glob("seed*/progress.csv")))
+                     if r and "goal_moved" in r[0]] for f in folders}
+    runs = {m: r for m, r in runs.items() if r}
+    if not runs:
+        raise FileNotFoundError(f"no runs with a goal_moved column under {DATA / task}/METHOD/seed*/progress.csv")
+    until = until or int(min(rows[-1]["env_steps"] for seeds in runs.values() for _, rows in seeds))
+    edges = list(range(0, until, window)) + [until]
+    print(f"{task}: share of training rollouts that moved the block, per {window:,}-step window up to {until:,} env "
+          "steps (median of seeds, then each seed); test success: first evaluation >= 0.5 per seed, mean of the last 5 "
+          f"evaluations up to {until:,}")
+    print(f"{'method':28s} seeds " + " ".join(f"{a / 1e3:.0f}-{b / 1e3:.0f}k".rjust(8) for a, b in zip(edges, edges[1:])))
+    for method, seeds in runs.items():
+        shares = np.array([[np.mean([r["goal_moved"] for r in rows if a < r["env_steps"] <= b]) for a, b in
+                            zip(edges, edges[1:])] for _, rows in seeds])
+        print(f"{method:28s} {len(seeds):5d} " + " ".join(f"{x:8.1%}" for x in np.median(shares, axis=0)))
+        for k, (seed, rows) in enumerate(seeds):
+            rows = [r for r in rows if r["env_steps"] <= until]
+            first = next((r["env_steps"] for r in rows if r["test_success"] >= 0.5), None)
+            print(f"{'':22s} {seed:>11s} " + " ".join(f"{x:8.1%}" for x in shares[k])
+                  + f"   first >= 0.5: {'never' if first is None else f'{first:,.0f}'}; "
+                  + f"last 5 tests {np.mean([r['test_success'] for r in rows[-5:]]):.2f}")
+
+
 def collapse(task: str, methods=("successor-esm",)) -> None:
     """Per seed, in thirds of its training rollouts after the warm-up: the behaviour goals'
     mean distance from the start cell, the share within delta_g of it, the mean rollout
@@ -294,7 +328,10 @@ def greedy(tasks=("point-umaze", "point-smaze", "point-medium", "point-large"), 
 def main(argv=None) -> int:
     global DATA
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("estimate", "run", "report", "collapse", "psi", "where-u", "greedy"))
+    parser.add_argument("command", choices=("estimate", "run", "report", "moved", "collapse", "psi", "where-u", "greedy"))
+    parser.add_argument("--window", type=int, default=20_000, help="moved: env steps per window")
+    parser.add_argument("--until", type=int, default=None,
+                        help="moved: up to this many env steps (default: what every run of --methods holds)")
     parser.add_argument("--task", default="point-smaze")
     parser.add_argument("--steps", type=int, default=30_000, help="budget of environment steps per run")
     parser.add_argument("--seeds", type=int, nargs="+", default=list(range(10)))
@@ -317,6 +354,8 @@ def main(argv=None) -> int:
         run_all(args.task, args.steps, args.seeds, args.successor_baselines, args.methods, args.workers,
                 args.variants, None if args.noise_beta is None else {"noise_beta": args.noise_beta})
         report(args.task)
+    elif args.command == "moved":
+        moved(args.task, args.methods, args.window, args.until)
     elif args.command == "greedy":
         greedy()
     elif args.command == "psi":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+import textwrap
 from functools import partial
 from pathlib import Path
 
@@ -328,7 +329,8 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
                   ylim=(-0.02, 1.02)):
     """Median and 25-75th percentile band per method, from data/fig2/TASK/: the paper's
     comparison (baselines on UVFA, ESM on the successor critic), and, when those runs exist,
-    a second panel with every selector on the successor critic (the critic held fixed).
+    a second panel with every selector on the successor critic (the critic held fixed; ESM runs
+    named only by other minibatches, fetch-push's before its one-minibatch default, are left panel only).
     Values are divided by ``scale`` and, with ``window_steps``, each seed's averaged over the
     last ``window_steps`` env steps (``trailing_mean`` on the step grid)."""
     folder = Path(data) / "fig2" / task
@@ -343,17 +345,19 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
                 and (method(m).variant == "" or re.fullmatch(r"successor_batches=\d", method(m).variant) is not None))
     panels = [("the paper's comparison: baselines on UVFA, ESM on the successor critic",
                [m for m in curves if m.startswith("uvfa-") or is_esm(m)]),
-              ("on the successor critic (with this repository's ESM variant)",
-               [m for m in curves if m.startswith("successor-")])]
+              # ESM's earlier runs with other minibatches (fetch-push) stay in the left panel only
+              ("on the successor critic" + " (with this repository's ESM variant)" * any("esm-relative" in m for m in curves),
+               [m for m in curves if m.startswith("successor-") and not (is_esm(m) and method(m).variant)])]
     panels = [(name, methods) for name, methods in panels if methods and (name == panels[0][0] or len(methods) > 1)]
-    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 5.0), squeeze=False, sharey=True)
     for ax, (name, methods) in zip(axes[0], panels):
         notes = {m: f", to {curves[m][0][-1] / 1e3:.1f}k: a seed stopped there" for m in methods
                  if curves[m][0][-1] < 0.98 * planned}
         plot_median_band(ax, {m: curves[m] for m in methods}, ylabel, notes, ylim)
         ax.set_xlabel("environment steps (from the first evaluation every seed has)")
-        ax.set_title(f"{name}\n{task}: median, 25-75th pct; {seeds_text({m: curves[m] for m in methods})} per method; "
-                     f"budget {planned:,} steps per run; {exploration_noise(folder, methods)}", fontsize=9)
+        ax.set_title(name + "\n" + textwrap.fill(
+            f"{task}: median, 25-75th pct; {seeds_text({m: curves[m] for m in methods})} per method; "
+            f"budget {planned:,} steps per run; {exploration_noise(folder, methods)}", 80), fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return fig
