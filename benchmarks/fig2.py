@@ -41,7 +41,7 @@ import torch
 
 from esm_lite.buffer import EpisodeBuffer
 from esm_lite.config import TrainConfig
-from esm_lite.figures import behaviour_goal_stats, curves_on_step_grid, fig2_budget, steps_to
+from esm_lite.figures import behaviour_goal_stats, curves_on_step_grid, fig2_budget, moved_by_window, steps_to
 from esm_lite.methods import style
 from esm_lite.sweep import Sweep, run_sweep
 from esm_lite.tasks import get_task
@@ -202,35 +202,22 @@ def report(task: str) -> None:
 
 def moved(task: str, methods=None, window: int = 20_000, until: int | None = None) -> None:
     """On a Fetch task, per method and window of ``window`` env steps up to ``until`` (default:
-    the steps every run of these methods holds): each seed's share of training rollouts that
-    moved the block (progress.csv goal_moved, the epochs' mean), and the median over seeds; then
-    each seed's first evaluation at test success >= 0.5 and its mean test success over the last
-    5 evaluations up to ``until``."""
-    folders = sorted(p for p in (DATA / task).iterdir() if p.is_dir() and (methods is None or p.name in methods))
-    if methods and set(methods) - {p.name for p in folders}:
-        raise ValueError(f"--methods {' '.join(sorted(set(methods) - {p.name for p in folders}))}: no such folder "
-                         f"under {DATA / task}")
-    runs = {f.name: [(p.parent.name, r) for p, r in ((p, read_progress(p)) for p in sorted(f.glob("seed*/progress.csv")))
-                     if r and "goal_moved" in r[0]] for f in folders}
-    runs = {m: r for m, r in runs.items() if r}
-    if not runs:
-        raise FileNotFoundError(f"no runs with a goal_moved column under {DATA / task}/METHOD/seed*/progress.csv")
-    until = until or int(min(rows[-1]["env_steps"] for seeds in runs.values() for _, rows in seeds))
-    edges = list(range(0, until, window)) + [until]
+    the steps every run of these methods holds): the share of training rollouts that moved the
+    block, median over seeds and each seed, with each seed's first test success >= 0.5 and its
+    last 5 evaluations (figures.moved_by_window)."""
+    edges, table = moved_by_window(DATA / task, methods, window, until)
+    until = edges[-1]
     print(f"{task}: share of training rollouts that moved the block, per {window:,}-step window up to {until:,} env "
           "steps (median of seeds, then each seed); test success: first evaluation >= 0.5 per seed, mean of the last 5 "
           f"evaluations up to {until:,}")
     print(f"{'method':28s} seeds " + " ".join(f"{a / 1e3:.0f}-{b / 1e3:.0f}k".rjust(8) for a, b in zip(edges, edges[1:])))
-    for method, seeds in runs.items():
-        shares = np.array([[np.mean([r["goal_moved"] for r in rows if a < r["env_steps"] <= b]) for a, b in
-                            zip(edges, edges[1:])] for _, rows in seeds])
+    for method, seeds in table.items():
+        shares = np.array([s["moved"] for s in seeds])
         print(f"{method:28s} {len(seeds):5d} " + " ".join(f"{x:8.1%}" for x in np.median(shares, axis=0)))
-        for k, (seed, rows) in enumerate(seeds):
-            rows = [r for r in rows if r["env_steps"] <= until]
-            first = next((r["env_steps"] for r in rows if r["test_success"] >= 0.5), None)
-            print(f"{'':22s} {seed:>11s} " + " ".join(f"{x:8.1%}" for x in shares[k])
-                  + f"   first >= 0.5: {'never' if first is None else f'{first:,.0f}'}; "
-                  + f"last 5 tests {np.mean([r['test_success'] for r in rows[-5:]]):.2f}")
+        for s in seeds:
+            first = "never" if s["first_0.5"] is None else f"{s['first_0.5']:,.0f}"
+            print(f"{'':22s} {s['seed']:>11s} " + " ".join(f"{x:8.1%}" for x in s["moved"])
+                  + f"   first >= 0.5: {first}; last 5 tests {s['last_5_tests']:.2f}")
 
 
 def collapse(task: str, methods=("successor-esm",)) -> None:

@@ -257,6 +257,41 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
     return curves
 
 
+def moved_by_window(folder: str | Path, methods=None, window: int = 20_000, until: int | None = None):
+    """How often each method's training rollouts moved the block (progress.csv ``goal_moved``,
+    on Fetch), per window of ``window`` env steps up to ``until`` (default: the steps every run
+    of ``methods``, the METHOD folders under ``folder``, holds; all of them by default), so that
+    runs of different lengths are compared over the same steps. Returns (window edges,
+    {method: [{"seed", "moved" (one share per window: the mean over its epochs), "first_0.5" (env
+    steps of the first evaluation at test success >= 0.5, None if none), "last_5_tests" (mean test
+    success of the last 5 evaluations)}, ...]}), each read up to ``until``."""
+    folder = Path(folder)
+    folders = sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
+    if methods is not None:
+        if set(methods) - {p.name for p in folders}:
+            raise ValueError(f"methods {', '.join(sorted(set(methods) - {p.name for p in folders}))}: no such folder "
+                             f"under {folder} (it has {', '.join(p.name for p in folders) or 'none'})")
+        folders = [p for p in folders if p.name in methods]
+    runs = {f.name: [(p.parent.name, rows) for p in sorted(f.glob("seed*/progress.csv"))
+                     if (rows := read_progress(p)) and "goal_moved" in rows[0]] for f in folders}
+    runs = {m: seeds for m, seeds in runs.items() if seeds}
+    if not runs:
+        raise FileNotFoundError(f"no runs with a goal_moved column under {folder}/METHOD/seed*/progress.csv")
+    until = until or int(min(rows[-1]["env_steps"] for seeds in runs.values() for _, rows in seeds))
+    edges = list(range(0, until, window)) + [until]
+    table = {}
+    for m, seeds in runs.items():
+        table[m] = []
+        for seed, rows in seeds:
+            rows = [r for r in rows if r["env_steps"] <= until]
+            table[m].append({"seed": seed,
+                             "moved": [float(np.mean([r["goal_moved"] for r in rows if a < r["env_steps"] <= b] or [np.nan]))
+                                       for a, b in zip(edges, edges[1:])],
+                             "first_0.5": next((r["env_steps"] for r in rows if r["test_success"] >= 0.5), None),
+                             "last_5_tests": float(np.mean([r["test_success"] for r in rows[-5:]]))})
+    return edges, table
+
+
 def fig2_budget(folder: str | Path) -> int:
     """The largest env-step budget (``--steps``) among the runs under ``folder/METHOD/seed*/``
     (their config.json), else the most steps any of them trained."""

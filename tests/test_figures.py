@@ -325,3 +325,46 @@ def test_maze_noise_figure_labels_white_and_pink_noise_per_critic(tmp_path):
     uvfa, successor = (ax.get_legend_handles_labels()[1] for ax in fig.axes)
     assert uvfa == ["HER (UVFA): white noise (Table II) (2 seeds)", "HER (UVFA) [pink noise] (2 seeds)"]
     assert successor == ["HER (successor) [pink noise] (2 seeds)"]  # the 1-step runs are left out
+
+
+def fake_fetch_runs(root, lengths):
+    """progress.csv of fetch-push runs: {method: steps}, 3 seeds each, epochs of 1,000 steps;
+    goal_moved is epoch / 100, and seed 1's test success is 0.6 from 7,000 steps on."""
+    for name, steps in lengths.items():
+        for seed in range(3):
+            folder = root / "fig2" / "fetch-push" / name / f"seed{seed}"
+            folder.mkdir(parents=True)
+            with open(folder / "progress.csv", "w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=COLUMNS + ["goal_moved"])
+                writer.writeheader()
+                for i in range(1, steps // 1000 + 1):
+                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i, "env_steps": 1000 * i, "goal_moved": i / 100,
+                                     "test_success": 0.6 if seed == 1 and i >= 7 else 0.1})
+
+
+def test_moved_by_window_compares_runs_over_the_steps_every_one_holds(tmp_path):
+    from esm_lite.figures import moved_by_window
+    fake_fetch_runs(tmp_path, {"successor-her": 20_000, "successor-omega": 10_000})
+    edges, table = moved_by_window(tmp_path / "fig2" / "fetch-push", window=5000)
+    assert edges == [0, 5000, 10_000]  # the shorter method's 10,000 steps, not the longer one's 20,000
+    her = table["successor-her"]
+    assert [s["seed"] for s in her] == ["seed0", "seed1", "seed2"]
+    np.testing.assert_allclose(her[0]["moved"], [0.03, 0.08])  # epochs 1-5 and 6-10
+    assert her[1]["first_0.5"] == 7000 and her[0]["first_0.5"] is None
+    assert her[1]["last_5_tests"] == pytest.approx((0.1 + 4 * 0.6) / 5)  # evaluations 6-10, not to 20,000
+    edges, table = moved_by_window(tmp_path / "fig2" / "fetch-push", ["successor-her"], window=5000, until=20_000)
+    assert edges[-1] == 20_000 and list(table) == ["successor-her"]
+    with pytest.raises(ValueError, match="successor-esm: no such folder"):
+        moved_by_window(tmp_path / "fig2" / "fetch-push", ["successor-esm"])
+
+
+def test_successor_panel_leaves_esm_earlier_minibatch_runs_to_the_left_panel(tmp_path):
+    from esm_lite.figures import fetch_explore
+    fake_fetch_runs(tmp_path, {"uvfa-her": 5000, "successor-esm_successor_batches=2": 5000, "successor-her": 8000,
+                               "successor-esm": 8000})
+    left, right = fetch_explore(data=tmp_path).axes[:2]
+    labels = [[line.get_label() for line in ax.get_lines()] for ax in (left, right)]
+    assert any("successor_batches=2" in label for label in labels[0])
+    assert not any("successor_batches=2" in label for label in labels[1])
+    assert any(label.startswith("HER (successor)") for label in labels[1])
+    assert "ESM variant" not in right.get_title()  # no esm-relative runs here
