@@ -82,17 +82,9 @@ def test_fetch_explore_draws_how_often_the_block_moved(tmp_path):
     from esm_lite.figures import fetch_explore
     # ESM stored with two minibatches (push's setting before its one-minibatch default) is still the paper's ESM;
     # a variant of another setting (successor-esm_k=8) is not
-    for name, share in (("uvfa-her", 0.02), ("uvfa-omega", 0.2), ("successor-esm_successor_batches=2", 0.1),
-                        ("successor-esm_k=8", 0.1)):
-        for seed in range(3):
-            folder = tmp_path / "fig2" / "fetch-push" / name / f"seed{seed}"
-            folder.mkdir(parents=True)
-            with open(folder / "progress.csv", "w", newline="") as fh:
-                writer = csv.DictWriter(fh, fieldnames=COLUMNS + ["goal_moved"])
-                writer.writeheader()
-                for i in range(1, 21):
-                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i, "env_steps": 1000 * i,
-                                     "goal_moved": share * (i % 2) * 2})  # alternating 0 and 2 x share
+    shares = {"uvfa-her": 0.02, "uvfa-omega": 0.2, "successor-esm_successor_batches=2": 0.1, "successor-esm_k=8": 0.1}
+    fake_fetch_runs(tmp_path, dict.fromkeys(shares, 20_000),
+                    moved=lambda name, i: shares[name] * (i % 2) * 2)  # alternating 0 and 2 x share
     fig = fetch_explore(data=tmp_path)
     ax = fig.axes[0]
     assert ax.get_ylim()[0] < 0 < 0.2 < ax.get_ylim()[1] < 1  # from 0, scaled to the data
@@ -327,9 +319,9 @@ def test_maze_noise_figure_labels_white_and_pink_noise_per_critic(tmp_path):
     assert successor == ["HER (successor) [pink noise] (2 seeds)"]  # the 1-step runs are left out
 
 
-def fake_fetch_runs(root, lengths):
+def fake_fetch_runs(root, lengths, moved=lambda name, epoch: epoch / 100):
     """progress.csv of fetch-push runs: {method: steps}, 3 seeds each, epochs of 1,000 steps;
-    goal_moved is epoch / 100, and seed 1's test success is 0.6 from 7,000 steps on."""
+    goal_moved is ``moved(method, epoch)``, and seed 1's test success is 0.6 from 7,000 steps on."""
     for name, steps in lengths.items():
         for seed in range(3):
             folder = root / "fig2" / "fetch-push" / name / f"seed{seed}"
@@ -338,7 +330,7 @@ def fake_fetch_runs(root, lengths):
                 writer = csv.DictWriter(fh, fieldnames=COLUMNS + ["goal_moved"])
                 writer.writeheader()
                 for i in range(1, steps // 1000 + 1):
-                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i, "env_steps": 1000 * i, "goal_moved": i / 100,
+                    writer.writerow({**{c: 0 for c in COLUMNS}, "epoch": i, "env_steps": 1000 * i, "goal_moved": moved(name, i),
                                      "test_success": 0.6 if seed == 1 and i >= 7 else 0.1})
 
 
