@@ -167,8 +167,11 @@ class Sweep:
 
 
 def run_job(config: TrainConfig, out: str, command: str) -> dict:
-    """Train (or continue) one job in this process, on ``config.torch_threads`` threads."""
+    """Train (or continue) one job in this process, on ``config.torch_threads`` threads. A
+    SIGTERM (the pool stopping its workers on Ctrl-C or `kill`) ends it as Ctrl-C would, so
+    that config.json says where its checkpoint stands."""
     _limit_threads(config.torch_threads)  # before torch starts in this worker
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     from .train import train
 
     resume = Run(out).exists()

@@ -194,3 +194,24 @@ def test_evaluate_writes_a_final_test_that_report_reads_and_that_goes_stale(tmp_
     assert main(["evaluate", str(job.out), "--episodes", "0"]) == 2
     with pytest.raises(ValueError, match="must be positive"):
         final_test(get_task(config.task), agent, config.seed, episodes=0)
+
+
+def test_a_stopped_sweep_worker_records_where_its_checkpoint_stands(tmp_path):
+    import multiprocessing as mp
+    import time
+
+    from esm_lite.sweep import run_job
+
+    out = tmp_path / "run"
+    config = TrainConfig.for_task(**{**TINY, "steps": 10_000_000})  # runs until stopped
+    worker = mp.get_context("spawn").Process(target=run_job, args=(config, str(out), "test"))
+    worker.start()
+    deadline = time.monotonic() + 120
+    while not (out / "progress.csv").exists() or len(read_progress(out / "progress.csv")) < 1:
+        assert worker.is_alive() and time.monotonic() < deadline, "the worker did not write an epoch"
+        time.sleep(0.2)
+    worker.terminate()  # what the pool does on Ctrl-C or `kill`
+    worker.join(60)
+    record = json.loads((out / "config.json").read_text())
+    assert record["status"].startswith("interrupted; the checkpoint holds"), record["status"]
+    assert record["wall_s"] > 0 and (out / "checkpoint.pt").exists()
