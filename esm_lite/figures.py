@@ -287,7 +287,7 @@ def moved_by_window(folder: str | Path, methods=None, window: int = 20_000, unti
             table[m].append({"seed": seed,
                              "moved": [float(np.mean([r["goal_moved"] for r in rows if a < r["env_steps"] <= b] or [np.nan]))
                                        for a, b in zip(edges, edges[1:])],
-                             "first_0.5": next((r["env_steps"] for r in rows if r["test_success"] >= 0.5), None),
+                             "first_0.5": next((int(r["env_steps"]) for r in rows if r["test_success"] >= 0.5), None),
                              "last_5_tests": float(np.mean([r["test_success"] for r in rows[-5:]]))})
     return edges, table
 
