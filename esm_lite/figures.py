@@ -274,10 +274,15 @@ def moved_by_window(folder: str | Path, methods=None, window: int = 20_000, unti
         folders = [p for p in folders if p.name in methods]
     runs = {f.name: [(p.parent.name, rows) for p in sorted(f.glob("seed*/progress.csv"))
                      if (rows := read_progress(p)) and "goal_moved" in rows[0]] for f in folders}
+    if methods is not None and [m for m, seeds in runs.items() if not seeds]:
+        raise ValueError(f"methods {', '.join(m for m, seeds in runs.items() if not seeds)}: no runs with a goal_moved "
+                         "column (a Fetch task's progress.csv) there")
     runs = {m: seeds for m, seeds in runs.items() if seeds}
     if not runs:
         raise FileNotFoundError(f"no runs with a goal_moved column under {folder}/METHOD/seed*/progress.csv")
-    until = until or int(min(rows[-1]["env_steps"] for seeds in runs.values() for _, rows in seeds))
+    until = until if until is not None else int(min(rows[-1]["env_steps"] for seeds in runs.values() for _, rows in seeds))
+    if until <= 0 or window <= 0:
+        raise ValueError(f"until {until} and window {window}: give positive env-step counts")
     edges = list(range(0, until, window)) + [until]
     table = {}
     for m, seeds in runs.items():

@@ -133,10 +133,11 @@ class Run:
         """The ``train --resume`` command that continues this run alone to ``steps``, with every
         stored setting that differs from its task's default (a sweep's flags would rename its folder)."""
         stored = self.stored_settings()
-        defaults = TrainConfig.for_task(stored["task"]).to_dict()
+        defaults = TrainConfig.for_task(stored["task"], critic=stored["critic"]).to_dict()
         flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in stored.items()
-                         if k not in ("steps", "device") and k in defaults and v != defaults[k])
-        return f"python -m esm_lite train --resume --out {self.dir} --task {stored['task']} {flags} --steps {steps}"
+                         if k not in ("steps", "device", "critic") and k in defaults and v != defaults[k])
+        return (f"python -m esm_lite train --resume --out {shlex.quote(str(self.dir))} --task {stored['task']} "
+                f"--critic {stored['critic']} {flags} --steps {steps}")
 
     def check_can_continue(self, steps: int) -> None:
         """Refuse to continue to ``steps`` a run whose progress has no checkpoint.pt (checkpoints

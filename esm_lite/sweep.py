@@ -171,11 +171,14 @@ def run_job(config: TrainConfig, out: str, command: str) -> dict:
     SIGTERM (the pool stopping its workers on Ctrl-C or `kill`) ends it as Ctrl-C would, so
     that config.json says where its checkpoint stands."""
     _limit_threads(config.torch_threads)  # before torch starts in this worker
-    signal.signal(signal.SIGTERM, _raise_interrupt)
-    from .train import train
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        from .train import train
 
-    resume = Run(out).exists()
-    train(config, out, resume=resume, progress_bar=False, command=command)
+        resume = Run(out).exists()
+        train(config, out, resume=resume, progress_bar=False, command=command)
+    finally:  # a reused worker (Ray's) gets its own handler back
+        signal.signal(signal.SIGTERM, previous)
     return summarize_run(out)
 
 
