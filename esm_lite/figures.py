@@ -391,13 +391,17 @@ def _method_panel(data, task: str, column: str, ylabel: str, title: str, scale: 
     panels = [(name, methods) for name, methods in panels if methods and (name == panels[0][0] or len(methods) > 1)]
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 5.0), squeeze=False, sharey=True)
     for ax, (name, methods) in zip(axes[0], panels):
+        budgets = {m: max((json.loads(c.read_text())["settings"]["steps"] for c in (folder / m).glob("seed*/config.json")),
+                          default=planned) for m in methods}  # each method's own --steps
         notes = {m: f", to {curves[m][0][-1] / 1e3:.1f}k: a seed stopped there" for m in methods
-                 if curves[m][0][-1] < 0.98 * planned}
+                 if curves[m][0][-1] < 0.98 * budgets[m]}
+        low, high = min(budgets.values()), max(budgets.values())
+        budget = f"{high:,}" if low == high else f"{low:,}-{high:,}"
         plot_median_band(ax, {m: curves[m] for m in methods}, ylabel, notes, ylim)
         ax.set_xlabel("environment steps (from the first evaluation every seed has)")
         ax.set_title(name + "\n" + textwrap.fill(
             f"{task}: median, 25-75th pct; {seeds_text({m: curves[m] for m in methods})} per method; "
-            f"budget {planned:,} steps per run; {exploration_noise(folder, methods)}", 80), fontsize=9)
+            f"budget {budget} steps per run; {exploration_noise(folder, methods)}", 80), fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return fig

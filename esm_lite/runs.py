@@ -131,7 +131,7 @@ class Run:
 
     def resume_command(self, steps: int) -> str:
         """The ``train --resume`` command that continues this run alone to ``steps``, with every
-        stored setting that differs from its task's default (a sweep's flags would rename its folder)."""
+        stored setting that differs from its task's default for its critic (a sweep's flags would rename its folder)."""
         stored = self.stored_settings()
         defaults = TrainConfig.for_task(stored["task"], critic=stored["critic"]).to_dict()
         flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in stored.items()
