@@ -80,15 +80,28 @@ class Actor(nn.Module):
 class UVFACritic(nn.Module):
     """Fig. 1(a): one monolithic network Q(s, g, a)."""
 
-    def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, max_action=1.0, layer_norm=False):
+    def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, max_action=1.0, layer_norm=False,
+                 bound: float | None = None):
+        """``bound``: None, an unbounded linear output (DDPG+HER); a number B, Q = B * sigmoid(.)
+        in [0, B], bounded as the successor critic's cosine is (the ``uvfa_output`` setting)."""
         super().__init__()
         self.net = mlp(obs_dim + goal_dim + act_dim, 1, hidden, layers, layer_norm)
-        self.max_action = max_action
+        self.max_action, self.bound = max_action, bound
 
     def forward(self, obs, goal, action, phi_obs=None):
         """Q(s, g, a); ``phi_obs`` is ignored (it exists for the successor critic)."""
         x = torch.cat([obs, goal, action / self.max_action], dim=-1)
-        return self.net(x).squeeze(-1)
+        q = self.net(x).squeeze(-1)
+        return q if self.bound is None else self.bound * torch.sigmoid(q)
+
+    def halves(self) -> tuple[list, list]:
+        """The parameters of the lower and the upper half of the network's linear layers (for
+        ``uvfa_groups`` 2: two blocks stepped in turn, as psi and phi)."""
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        cut = len(linears) // 2
+        lower = {id(p) for m in linears[:cut] for p in m.parameters()}
+        params = list(self.net.parameters())
+        return [p for p in params if id(p) in lower], [p for p in params if id(p) not in lower]
 
 
 class SuccessorCritic(nn.Module):
@@ -200,11 +213,26 @@ class DDPG:
                     *([self.critic2_target] if s.twin_q else [])]:
             net.to(self.device)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=s.actor_lr)
-        if self.successor:  # one optimiser per block, so each step moves only its block
+        if self.successor and getattr(s, "successor_joint", 0):  # both blocks in one step
+            self.critic_opt = torch.optim.Adam([p for c in critics for p in c.parameters()], lr=s.critic_lr)
+        elif self.successor:  # one optimiser per block, so each step moves only its block
             self.psi_opt = torch.optim.Adam(self.block_parameters("psi"), lr=s.critic_lr)
             self.phi_opt = torch.optim.Adam(self.block_parameters("phi"), lr=s.critic_lr)
+        elif getattr(s, "uvfa_groups", 1) == 2:  # the UVFA critic's two halves, as psi and phi
+            self.groups = dict(zip(("lower", "upper"), self.critic.halves()))
+            self.lower_opt = torch.optim.Adam(self.groups["lower"], lr=s.critic_lr)
+            self.upper_opt = torch.optim.Adam(self.groups["upper"], lr=s.critic_lr)
         else:
             self.critic_opt = torch.optim.Adam([p for c in critics for p in c.parameters()], lr=s.critic_lr)
+
+    @property
+    def optimizer_names(self) -> tuple:
+        """The critic's optimisers, by attribute name (for checkpoints)."""
+        if self.successor and not getattr(self.settings, "successor_joint", 0):
+            return ("psi_opt", "phi_opt")
+        if not self.successor and getattr(self.settings, "uvfa_groups", 1) == 2:
+            return ("lower_opt", "upper_opt")
+        return ("critic_opt",)
 
     def block_parameters(self, block: str) -> list:
         """The parameters of one successor block (theta_1 "psi" or theta_2 "phi"), of every critic."""
@@ -212,11 +240,13 @@ class DDPG:
 
     def make_critic(self, obs_dim, goal_dim, act_dim) -> nn.Module:
         s = self.settings
+        hidden = getattr(s, "critic_hidden", 0) or s.hidden
         if s.critic == "successor":
-            return SuccessorCritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, s.successor_dim,
+            return SuccessorCritic(obs_dim, goal_dim, act_dim, hidden, s.layers, s.successor_dim,
                                    self.max_action, bool(s.unit_features), bool(s.layer_norm),
                                    phi_sees_state=s.phi_state != "goal")
-        return UVFACritic(obs_dim, goal_dim, act_dim, s.hidden, s.layers, self.max_action, bool(s.layer_norm))
+        bound = self.max_return if getattr(s, "uvfa_output", "linear") == "sigmoid" else None
+        return UVFACritic(obs_dim, goal_dim, act_dim, hidden, s.layers, self.max_action, bool(s.layer_norm), bound)
 
     @property
     def successor(self) -> bool:
@@ -358,8 +388,12 @@ class DDPG:
     def block_step(self, block: str, batch: dict, y: torch.Tensor | None = None) -> float:
         """One constrained step of one successor block ("psi": theta_1, "phi": theta_2) on the
         TD error of Eq. (3), its gradient clipped to norm ``grad_clip``; returns the loss.
-        ``y``: the batch's ``td_target`` where it is known already."""
-        opt, params = {"psi": self.psi_opt, "phi": self.phi_opt}[block], self.block_parameters(block)
+        ``y``: the batch's ``td_target`` where it is known already. With ``uvfa_groups`` 2 the
+        blocks are the UVFA critic's halves, "lower" and "upper"."""
+        if block in ("lower", "upper"):
+            opt, params = getattr(self, f"{block}_opt"), self.groups[block]
+        else:
+            opt, params = {"psi": self.psi_opt, "phi": self.phi_opt}[block], self.block_parameters(block)
         loss = self.critic_loss(batch, y)
         for critic in self.critics:
             critic.zero_grad()
@@ -374,10 +408,16 @@ class DDPG:
         """One update, then the target update. UVFA: a critic step (bounded by ``grad_clip``
         with ``clip_uvfa``) and an actor step on one minibatch. Successor (Alg. 1 lines
         11-17): a psi step on the first minibatch, a phi step on the second (on the first
-        with ``successor_batches`` 1), then the actor step (Eq. (5)) on the first."""
+        with ``successor_batches`` 1), then the actor step (Eq. (5)) on the first. The factor
+        settings of docs/results/fig3.md: ``uvfa_groups`` 2 steps the UVFA critic's two halves in
+        turn (as psi and phi); ``successor_joint`` 1 steps psi and phi together (as UVFA)."""
         if len(batches) != self.batches_per_update:
             raise ValueError(f"this critic updates on {self.batches_per_update} minibatches, got {len(batches)}")
-        if self.successor:  # with successor_batches 1, both block steps on the one minibatch
+        joint = self.successor and getattr(self.settings, "successor_joint", 0)
+        if not self.successor and getattr(self.settings, "uvfa_groups", 1) == 2:
+            y = self.td_target(batches[0]) if self.settings.target_noise == 0 else None
+            critic_loss = (self.block_step("lower", batches[0], y) + self.block_step("upper", batches[0], y)) / 2
+        elif self.successor and not joint:  # with successor_batches 1, both block steps on the one minibatch
             y = None
             if len(batches) == 1 and self.settings.target_noise == 0:
                 y = self.td_target(batches[0])  # the target nets do not move between the two steps
@@ -386,7 +426,7 @@ class DDPG:
             loss = self.critic_loss(batches[0])
             self.critic_opt.zero_grad()
             loss.backward()
-            if self.settings.clip_uvfa:  # the bound each successor block's step has
+            if self.settings.clip_uvfa or joint:  # the bound each successor block's step has
                 torch.nn.utils.clip_grad_norm_([p for c in self.critics for p in c.parameters()],
                                                self.settings.grad_clip)
             self.critic_opt.step()
@@ -411,8 +451,7 @@ class DDPG:
 
     # ----- checkpoints ------------------------------------------------------------
     def state_dict(self) -> dict:
-        names = ("actor", "critic", "actor_target", "critic_target", "actor_opt")
-        names += ("psi_opt", "phi_opt") if self.successor else ("critic_opt",)
+        names = ("actor", "critic", "actor_target", "critic_target", "actor_opt") + self.optimizer_names
         names += ("critic2", "critic2_target") if self.settings.twin_q else ()
         state = {k: getattr(self, k).state_dict() for k in names}
         state.update(obs_norm=self.obs_norm.state_dict(), goal_norm=self.goal_norm.state_dict())

@@ -62,6 +62,11 @@ class TrainConfig:
     # the two settings of a matched Fig. 3: the same gradient bound and the same samples for both critics
     clip_uvfa: int = _f(0, "1: the UVFA critic's gradient (both critics' together with --twin-q) is clipped to norm --grad-clip before each step, as each successor block's is; 0: not clipped, as in DDPG+HER (every run stored before this setting)", choices=(0, 1))
     successor_batches: int = _f(2, "minibatches per successor update: 2, psi and phi each step on a minibatch of its own (Alg. 1 lines 12-17); 1: both on the same one, the samples a UVFA update sees (fetch-push's default with the successor critic)", choices=(1, 2))
+    # the factors of a matched Fig. 3, one at a time (docs/results/fig3.md); each default keeps today's runs
+    critic_hidden: int = _f(0, "width of the critic's hidden layers (0: --hidden); 386 gives the UVFA critic on fetch-push about the successor critic's 311k parameters", low=0)
+    uvfa_output: str = _f("linear", "the UVFA critic's online output: linear (unbounded, as DDPG+HER) or sigmoid (Q = max_return * sigmoid, bounded like the successor's cosine)", choices=("linear", "sigmoid"))
+    uvfa_groups: int = _f(1, "2: the UVFA critic's layers in two halves, each with its own Adam and its own gradient bound --grad-clip, stepped in turn on the same minibatch and target, as the successor critic's psi and phi; 1: one step", choices=(1, 2))
+    successor_joint: int = _f(0, "1: psi and phi of the successor critic in one Adam step on one gradient, bounded together by --grad-clip (needs --successor-batches 1); 0: two steps in turn, as Alg. 1", choices=(0, 1))
     n: int = _f(128, "ESM: transitions sampled for the similarity matrix F (Alg. 2 line 1; Table I scope 32-256)", low=1)
     k: int = _f(16, "ESM: size of the diverse transition set U (Alg. 2 line 6; Table I scope 8-32)", low=1)
     k_g: int = _f(4, "ESM: behaviour goals kept per selection (Eq. (6); Table I scope 2-16)", low=1)
@@ -127,6 +132,17 @@ class TrainConfig:
         if self.successor_batches != 2 and self.critic != "successor":
             raise ValueError("--successor-batches sets the successor critic's minibatches per update; the UVFA "
                              "critic takes one: drop it, or use --critic successor")
+        if (self.uvfa_output != "linear" or self.uvfa_groups != 1) and self.critic != "uvfa":
+            raise ValueError("--uvfa-output and --uvfa-groups shape the UVFA critic: drop them, or use --critic uvfa")
+        if self.uvfa_output == "sigmoid" and not self.terminal_on_success:
+            raise ValueError("--uvfa-output sigmoid bounds Q to [0, 1], the return range of --terminal-on-success 1: "
+                             "use --terminal-on-success 1, or --uvfa-output linear")
+        if self.uvfa_groups == 2 and self.twin_q:
+            raise ValueError("--uvfa-groups 2 splits one UVFA critic's layers; with --twin-q 1 there are two critics: "
+                             "use --twin-q 0, or --uvfa-groups 1")
+        if self.successor_joint and (self.critic != "successor" or self.successor_batches != 1):
+            raise ValueError("--successor-joint 1 steps psi and phi together on one minibatch: it needs "
+                             "--critic successor and --successor-batches 1")
         if self.relabel_prob + self.relabel_other > 1 + 1e-12:
             raise ValueError(f"--relabel-prob ({self.relabel_prob}) + --relabel-other ({self.relabel_other}) "
                              "must not exceed 1: they are shares of one minibatch")
