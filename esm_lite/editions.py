@@ -78,12 +78,30 @@ def stub_solution(source: str, where: str = "cell") -> str:
     return "\n".join(out)
 
 
+_LINK = re.compile(r"(\]\(|<img [^>]*src=\"|<a [^>]*href=\")([^)\"\s]+)")
+
+
+def relink(markdown: str) -> str:
+    """A source's markdown as seen from an edition one folder down (``notebooks/student/``):
+    each relative link or image gets a ``../`` in front, except a sibling notebook
+    (``02_successor_q_net.ipynb``), whose edition sits beside it. URLs and anchors stay."""
+    def fix(m):
+        target = m.group(2)
+        if re.match(r"^([a-z]+:|#|/)", target) or re.match(r"^\d\d_[^/]*\.ipynb(#.*)?$", target):
+            return m.group(0)
+        return m.group(1) + "../" + target
+    return _LINK.sub(fix, markdown)
+
+
 def with_note(nb, edition: str):
-    """A copy of ``nb`` whose ``edition`` cell says which edition it is (NOTES)."""
+    """A copy of ``nb`` whose ``edition`` cell says which edition it is (NOTES), with its
+    relative links fixed for the edition's folder (``relink``)."""
     nb = copy.deepcopy(nb)
     for cell in nb.cells:
         if "edition" in tags(cell):
             cell.source = NOTES[edition]
+        elif cell.cell_type == "markdown":
+            cell.source = relink(cell.source)
     return nb
 
 

@@ -85,3 +85,13 @@ def test_timings_cell_gets_the_measured_times():
     assert editions._set_timings(nb, text) and nb.cells[0].source == text
     assert "busy (load 3.0" in editions.timings_markdown(nb, 95.0, "a test machine", ", with other work keeping the cores busy (load 3.0 at the start): an upper bound")
     assert not editions._set_timings(new_notebook(cells=[new_code_cell("y")]), text)
+
+
+def test_edition_links_point_one_folder_up_but_siblings_and_urls_stay():
+    from esm_lite.editions import relink
+
+    text = ("[page](../docs/results/fig3.md) ![fig](../data/figures/fig2.png) [next](02_successor_q_net.ipynb#top) "
+            "[web](https://example.org/a.md) [here](#section) <img src=\"../data/a.png\">")
+    assert relink(text) == ("[page](../../docs/results/fig3.md) ![fig](../../data/figures/fig2.png) "
+                            "[next](02_successor_q_net.ipynb#top) [web](https://example.org/a.md) [here](#section) "
+                            "<img src=\"../../data/a.png\">")
