@@ -1,4 +1,4 @@
-"""Command line: ``python -m esm_lite train | sweep | report | evaluate | figure | notebooks``."""
+"""Command line: ``python -m esm_lite train | sweep | report | evaluate | figure | notebooks | site``."""
 from __future__ import annotations
 
 import argparse
@@ -53,9 +53,14 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--dry-run", action="store_true", help="list the jobs and what each would do, run none")
     sweep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     rep = sub.add_parser("report", help="a table per setting of the runs in a sweep folder; writes DIR/summary.csv")
-    rep.add_argument("folder", help="the --out folder of a sweep (or any folder of run folders)")
+    rep.add_argument("folder", nargs="+", help="the --out folder of a sweep (or any folder of run folders); "
+                     "with --interval, several")
     rep.add_argument("--until", type=int, default=None,
                      help="read every run only up to this many env steps (compare different budgets at one)")
+    rep.add_argument("--interval", action="store_true", help="a results page's tables instead: medians over seeds "
+                     "with a bootstrap 95%% interval, and the setup (esm_lite.stats); writes nothing")
+    rep.add_argument("--pool", action="store_true", help="with --interval: one row for the runs of equal settings "
+                     "(but seed and budget) across the folders")
     ev = sub.add_parser("evaluate", help="test the last checkpoint of runs from fresh resets (more of them, and "
                         "never used in training or its evaluations); writes RUN/final_test.json, which report reads")
     ev.add_argument("folders", nargs="+", help="run folders, or sweep folders (every run under them)")
@@ -71,7 +76,22 @@ def build_parser() -> argparse.ArgumentParser:
                      help="student: exercises as stubs (notebooks/student/); executed: run at teaching scale "
                      "with outputs (notebooks/executed/, minutes); check: both editions in step with their sources")
     nbs.add_argument("--only", nargs="+", default=None, help="only the notebooks whose names start so, e.g. 01 03")
+    site = sub.add_parser("site", help="the reading site: README, results pages and executed notebooks as static "
+                          "HTML, every internal link checked")
+    site.add_argument("--out", default="site", help="site folder, emptied first (default: site/); open OUT/index.html")
     return parser
+
+
+def site_command(args) -> int:
+    from . import site
+
+    try:
+        pages = site.build(args.out)
+    except ValueError as error:
+        print(error, file=sys.stderr)
+        return 1
+    print(f"wrote {len(pages)} pages and files into {args.out}/; open {args.out}/index.html")
+    return 0
 
 
 def notebooks_command(args) -> int:
@@ -137,14 +157,20 @@ def sweep_command(args) -> int:
 
 
 def report_command(args) -> int:
+    from .stats import interval_report
     from .sweep import report
 
+    if not args.interval and len(args.folder) > 1:
+        print("error: give one folder (several only with --interval)", file=sys.stderr)
+        return 2
     try:
-        print(report(args.folder, until=args.until))
-    except FileNotFoundError as err:
+        print(interval_report(args.folder, until=args.until, pool=args.pool) if args.interval
+              else report(args.folder[0], until=args.until))
+    except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(f"one row per run: {args.folder}/summary.csv")
+    if not args.interval:
+        print(f"one row per run: {args.folder[0]}/summary.csv")
     return 0
 
 
@@ -199,6 +225,8 @@ def main(argv=None) -> int:
         return sweep_command(args)
     if args.command == "report":
         return report_command(args)
+    if args.command == "site":
+        return site_command(args)
     if args.command == "notebooks":
         return notebooks_command(args)
     if args.command == "train":

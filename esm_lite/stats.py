@@ -1,0 +1,196 @@
+"""Intervals for the results pages (docs/results/): a bootstrap interval of the median over seeds,
+and a page's results and setup tables made from stored run folders.
+
+    python -m esm_lite report FOLDER [FOLDER ...] --interval [--until N]
+
+prints both tables. The per-run numbers come from ``esm_lite.sweep.summarize_run`` (first env step
+at a level, final test success, fresh-reset success from final_test.json); this module only groups
+runs and adds the intervals.
+"""
+from __future__ import annotations
+
+import math
+import os
+import statistics
+import warnings
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from .runs import Run
+from .sweep import LEVELS, find_runs, summarize_run
+
+NEVER = 1e12  # a run that never reached a level: past any budget (a censored value, shown as "> budget")
+
+
+def median_interval(values, level: float = 0.95, seed: int = 0, method: str = "percentile",
+                    resamples: int = 9999) -> tuple[float, float, float]:
+    """(median, low, high): the median of ``values`` and a bootstrap interval of it at ``level``
+    (``scipy.stats.bootstrap``, ``method`` "percentile" or "BCa", ``resamples`` resamples from a
+    generator seeded with ``seed``). With all values equal the interval is that value. With 3
+    values the interval is close to their range: few seeds, wide intervals."""
+    from scipy.stats import bootstrap
+
+    data = np.asarray(list(values), dtype=float)
+    if data.ndim != 1 or data.size < 2:
+        raise ValueError(f"median_interval needs at least 2 values, got {data.size}: "
+                         "one seed gives no interval")
+    if not np.all(np.isfinite(data)):
+        raise ValueError("median_interval needs finite values (give a run that never reached a level "
+                         "a value past its budget, e.g. esm_lite.stats.NEVER)")
+    if not 0 < level < 1:
+        raise ValueError(f"level {level}: give a confidence level between 0 and 1, e.g. 0.95")
+    median = float(np.median(data))
+    if np.all(data == data[0]):
+        return median, median, median
+    with warnings.catch_warnings():  # a resample distribution with ties warns; the interval stands
+        warnings.simplefilter("ignore")
+        result = bootstrap((data,), np.median, confidence_level=level, n_resamples=resamples,
+                           method=method, random_state=np.random.default_rng(seed), vectorized=True)
+    low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
+    if math.isnan(low) or math.isnan(high):  # BCa on a degenerate resample distribution
+        raise ValueError(f"the {method} interval is undefined for {data.tolist()}; use method='percentile'")
+    return median, min(low, median), max(high, median)
+
+
+def _steps(x: float, budget: float) -> str:
+    return f"> {budget:,.0f}" if x > budget else f"{x:,.0f}"
+
+
+def steps_cell(values, budget: float, level: float = 0.95) -> str:
+    """'median [low, high]' of first env steps over seeds, a run that never reached counting
+    as past the budget (``None`` in ``values``); any bound past the budget shown as '> budget'."""
+    keyed = [NEVER if v is None else float(v) for v in values]
+    if len(keyed) < 2:
+        return _steps(keyed[0], budget) + " (1 seed)" if keyed else "-"
+    m, low, high = median_interval(keyed, level)
+    if low > budget:
+        return _steps(m, budget)  # no seed's median run reached it, nor any resample's
+    return f"{_steps(m, budget)} [{_steps(low, budget)}, {_steps(high, budget)}]"
+
+
+def value_cell(values, level: float = 0.95) -> str:
+    """'median [low, high]' of values in [0, 1] (test success) over seeds."""
+    values = [float(v) for v in values if v is not None]
+    if not values:
+        return "-"
+    if len(values) < 2:
+        return f"{values[0]:.2f} (1 seed)"
+    m, low, high = median_interval(values, level)
+    return f"{m:.2f} [{low:.2f}, {high:.2f}]"
+
+
+POOL_IGNORES = ("seed", "steps", "device", "torch_threads")  # settings that do not make runs differ for pooling
+
+
+def _label(run_dir: Path, settings: dict) -> str:
+    """The sweep's CRITIC-GOALS[_KEY=VALUE] name of a run's folder; a folder named otherwise
+    (e.g. data/benchmarks/fetch-push/default) gets CRITIC-GOALS before its name."""
+    name = run_dir.parent.name
+    prefix = f"{settings.get('critic')}-{settings.get('goals')}"
+    return name if name.startswith(prefix) else f"{prefix} ({name})"
+
+
+def group_runs(folders, until: int | None = None, pool: bool = False) -> dict[str, list[dict]]:
+    """{setting: [summarize_run row per run]} over the runs under ``folders``. A run's setting is the
+    name of the folder that holds its seedK folder (the sweep's CRITIC-GOALS[_KEY=VALUE] name), so
+    the same name in two folders (more seeds run elsewhere) is one group; with ``pool``, runs whose
+    stored settings are equal but for ``POOL_IGNORES`` are one group, named after the first folder."""
+    if isinstance(folders, (str, os.PathLike)):
+        folders = [folders]
+    groups: dict[str, list[dict]] = defaultdict(list)
+    names: dict[tuple, str] = {}
+    for folder in folders:
+        for run_dir in find_runs(folder):
+            summary = summarize_run(run_dir, until)
+            summary["folder"] = str(Path(run_dir).parent)
+            settings = Run(run_dir).record().get("settings", {})
+            label = _label(Path(run_dir), settings)
+            if pool:
+                key = tuple(sorted((k, str(v)) for k, v in settings.items() if k not in POOL_IGNORES))
+                label = names.setdefault(key, label)
+            groups[label].append(summary)
+    for runs in groups.values():
+        runs.sort(key=lambda r: r["seed"] if r["seed"] is not None else -1)
+    return dict(sorted(groups.items()))
+
+
+def seeds_text(seeds) -> str:
+    """'0-2' for consecutive seeds, '0, 3, 7' otherwise."""
+    seeds = sorted(s for s in seeds if s is not None)
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def results_table(groups: dict[str, list[dict]], levels=LEVELS, level: float = 0.95) -> str:
+    """A page's results table: per setting the seeds, how many reached each test-success level,
+    the median first env step at each level and the median final test success with a bootstrap
+    ``level`` interval (``median_interval``), and the fresh-reset success (final_test.json, 100
+    resets that training and its evaluations never use) where every run has one for its last row read."""
+    pct = f"{level:.0%}"
+    head = (["setting", "seeds", "env steps"] + [f"seeds reaching {x}" for x in levels]
+            + [f"first step at {x}: median [{pct}]" for x in levels]
+            + [f"final test: median [{pct}]", f"fresh resets: median [{pct}]"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for setting, runs in groups.items():
+        budget = min(r["env_steps"] for r in runs)  # a level not reached by then may be reached later
+        steps = sorted({r["env_steps"] for r in runs})
+        reached = [f"{sum(r[f'steps_to_{x}'] is not None for r in runs)}/{len(runs)}" for x in levels]
+        firsts = [steps_cell([r[f"steps_to_{x}"] for r in runs], budget, level) for x in levels]
+        fresh = [r["final_fresh"] for r in runs if r["final_fresh"] is not None]
+        fresh_cell = value_cell(fresh, level) if len(fresh) == len(runs) else (
+            f"{value_cell(fresh, level)}, {len(fresh)} of {len(runs)} runs" if fresh else "-")
+        span = f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}-{steps[-1]:,}"
+        cells = ([setting, f"{len(runs)} ({seeds_text(r['seed'] for r in runs)})", span] + reached
+                 + firsts + [value_cell([r["final_test"] for r in runs], level), fresh_cell])
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _width(settings: dict) -> str:
+    return f"{settings.get('layers', '?')}x{settings.get('hidden', '?')}"
+
+
+def setup_table(groups: dict[str, list[dict]]) -> str:
+    """A page's setup table, from each run's config.json and progress.csv: task, critic, behaviour
+    goals, env steps, updates per env step (measured: updates over env steps at the last row),
+    batch, width, n-step target, exploration noise, seeds, and the wall-clock per run (as stored:
+    runs often shared the 2 cores, so it bounds the cost from above)."""
+    head = ["setting", "task", "critic", "goals", "env steps", "updates per env step", "batch", "width",
+            "n-step", "noise", "seeds", "wall-clock per run, s (median, range)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for setting, runs in groups.items():
+        settings = [Run(Path(r["run"])).record().get("settings", {}) for r in runs]
+        rows = [Run(Path(r["run"])).rows() for r in runs]
+        ratios = [rs[-1]["updates"] / rs[-1]["env_steps"] for rs in rows if rs and rs[-1]["env_steps"]]
+
+        def one(key, fmt=str):
+            values = sorted({fmt(s.get(key)) for s in settings}, key=str)
+            return " / ".join(values)
+
+        noise = one("noise_beta", lambda b: {None: "white", 0.0: "white", 1.0: "pink", 2.0: "red"}.get(b, f"beta {b}"))
+        walls = [r["wall_s"] for r in runs if r["wall_s"] is not None]
+        wall = (f"{statistics.median(walls):,.0f} ({min(walls):,.0f}-{max(walls):,.0f})" if walls else "-")
+        steps = sorted({r["env_steps"] for r in runs})
+        cells = [setting, one("task"), one("critic"), one("goals"),
+                 f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}-{steps[-1]:,}",
+                 (f"{min(ratios):.2f}" if max(ratios) - min(ratios) < 0.005 else f"{min(ratios):.2f}-{max(ratios):.2f}")
+                 if ratios else "-",
+                 one("batch_size"), " / ".join(sorted({_width(s) for s in settings})),
+                 one("n_step", lambda n: str(n or 1)), noise, seeds_text(r["seed"] for r in runs), wall]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def interval_report(folders, until: int | None = None, level: float = 0.95, pool: bool = False) -> str:
+    """Both tables of a results page for the runs under ``folders`` (read up to ``until`` env steps;
+    ``pool``: see ``group_runs``), and which folders each setting's runs came from."""
+    groups = group_runs(folders, until, pool)
+    sources = "\n".join(f"- {s}: " + ", ".join(sorted({r['folder'] for r in runs})) for s, runs in groups.items())
+    note = f" (every run read up to {until:,} env steps)" if until else ""
+    return (f"Results{note}; intervals: bootstrap {level:.0%} interval of the median over seeds "
+            f"(esm_lite.stats.median_interval); a run that never reached a level counts as past the budget.\n\n"
+            f"{results_table(groups, level=level)}\n\nSetup (config.json, progress.csv):\n\n{setup_table(groups)}\n\n"
+            f"Runs:\n{sources}")
