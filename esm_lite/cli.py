@@ -1,4 +1,4 @@
-"""Command line: ``python -m esm_lite train | sweep | report | evaluate | figure | notebooks | site``."""
+"""Command line: ``python -m esm_lite train | sweep | report | evaluate | figure | reproduce | notebooks | site``."""
 from __future__ import annotations
 
 import argparse
@@ -70,6 +70,20 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--task", default=None, help="the task, for figures drawn per task")
     fig.add_argument("--data", default=str(DATA), help="folder of stored runs (default: the repository's data/)")
     fig.add_argument("--out", default=None, help="PNG path (default: figures/NAME[-TASK].png)")
+    rpr = sub.add_parser("reproduce", help="re-run the runs behind a figure, then draw it and compare its key "
+                         "numbers with the stored ones (esm_lite.reproduce); --plan gives the cost first")
+    rpr.add_argument("name", nargs="?", help="a figure (python -m esm_lite reproduce --list names them) or tabular")
+    rpr.add_argument("--list", action="store_true", help="every name, what it re-runs, its quick and full cost")
+    rpr.add_argument("--scale", choices=("full", "quick"), default="full",
+                     help="full: the stored runs' settings, seeds and budgets; quick: a cut that shows the main "
+                     "effect in at most 30 minutes on 2 cores (default: full)")
+    rpr.add_argument("--plan", action="store_true", help="print the runs and their estimated cost; start nothing")
+    rpr.add_argument("--out", default=None, help="folder of the runs and the figure (default: runs/reproduce/NAME-SCALE)")
+    rpr.add_argument("--data", default=str(DATA), help="folder of the stored runs (default: the repository's data/)")
+    rpr.add_argument("--seeds", type=int, nargs="+", default=[], help="more seeds, beside the scale's")
+    rpr.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
+    rpr.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray tasks")
+    rpr.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     nbs = sub.add_parser("notebooks", help="build the student or the executed edition of the notebooks, "
                          "or check that both are in step with notebooks/NN_*.ipynb")
     nbs.add_argument("action", choices=("student", "executed", "check"),
@@ -91,6 +105,30 @@ def site_command(args) -> int:
         print(error, file=sys.stderr)
         return 1
     print(f"wrote {len(pages)} pages and files into {args.out}/; open {args.out}/index.html")
+    return 0
+
+
+def reproduce_command(args) -> int:
+    from . import reproduce
+
+    try:
+        if args.list:
+            print(reproduce.list_text(args.data, args.workers))
+            return 0
+        if not args.name:
+            raise ValueError("give a name, or --list; choose one of: " + ", ".join(reproduce.names()))
+        if args.plan:
+            print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers))
+            return 0
+        print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers).split("\n\n")[0])
+        print(reproduce.reproduce(args.name, args.scale, args.out, args.data, args.seeds, args.workers, args.backend,
+                                  progress_bar=not args.no_progress))
+    except (FileNotFoundError, ValueError, RuntimeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: every run keeps its last finished epoch; the same command continues them", file=sys.stderr)
+        return 130
     return 0
 
 
@@ -225,6 +263,8 @@ def main(argv=None) -> int:
         return sweep_command(args)
     if args.command == "report":
         return report_command(args)
+    if args.command == "reproduce":
+        return reproduce_command(args)
     if args.command == "site":
         return site_command(args)
     if args.command == "notebooks":
