@@ -84,33 +84,36 @@ def value_cell(values, level: float = 0.95) -> str:
 POOL_IGNORES = ("seed", "steps", "device", "torch_threads")  # settings that do not make runs differ for pooling
 
 
-def _label(run_dir: Path, settings: dict) -> str:
-    """The sweep's CRITIC-GOALS[_KEY=VALUE] name of a run's folder; a folder named otherwise
-    (e.g. data/benchmarks/fetch-push/default) gets CRITIC-GOALS before its name."""
-    name = run_dir.parent.name
-    prefix = f"{settings.get('critic')}-{settings.get('goals')}"
-    return name if name.startswith(prefix) else f"{prefix} ({name})"
+def _label(run_dir: Path, folder: Path, settings: dict) -> str:
+    """A run's setting: the path from ``folder`` to the folder of its seedK folder (the sweep's
+    CRITIC-GOALS[_KEY=VALUE] name, as ``sweep.report`` names it); runs directly under ``folder``, or
+    in a folder not named CRITIC-GOALS (e.g. data/benchmarks/fetch-push/default), get CRITIC-GOALS
+    before that name."""
+    relative = run_dir.parent.relative_to(folder) if run_dir.parent != folder else Path(folder.name)
+    name, prefix = str(relative), f"{settings.get('critic')}-{settings.get('goals')}"
+    return name if relative.name.startswith(prefix) else f"{prefix} ({name})"
 
 
 def group_runs(folders, until: int | None = None, pool: bool = False) -> dict[str, list[dict]]:
-    """{setting: [summarize_run row per run]} over the runs under ``folders``. A run's setting is the
-    name of the folder that holds its seedK folder (the sweep's CRITIC-GOALS[_KEY=VALUE] name), so
-    the same name in two folders (more seeds run elsewhere) is one group; with ``pool``, runs whose
-    stored settings are equal but for ``POOL_IGNORES`` are one group, named after the first folder."""
+    """{setting: [summarize_run row per run]} over the runs under ``folders``. A run's setting is
+    named by ``_label``, so the same setting in two folders (more seeds run elsewhere) is one group; with ``pool``, runs whose
+    stored settings are equal but for ``POOL_IGNORES`` are one group, named after the first folder.
+    Where the runs are of more than one task, each name starts with its task."""
     if isinstance(folders, (str, os.PathLike)):
         folders = [folders]
+    found = [(run_dir, Path(folder), Run(run_dir).record().get("settings", {}))
+             for folder in folders for run_dir in find_runs(folder)]
+    several_tasks = len({settings.get("task") for *_, settings in found}) > 1
     groups: dict[str, list[dict]] = defaultdict(list)
     names: dict[tuple, str] = {}
-    for folder in folders:
-        for run_dir in find_runs(folder):
-            summary = summarize_run(run_dir, until)
-            summary["folder"] = str(Path(run_dir).parent)
-            settings = Run(run_dir).record().get("settings", {})
-            label = _label(Path(run_dir), settings)
-            if pool:
-                key = tuple(sorted((k, str(v)) for k, v in settings.items() if k not in POOL_IGNORES))
-                label = names.setdefault(key, label)
-            groups[label].append(summary)
+    for run_dir, folder, settings in found:
+        summary = summarize_run(run_dir, until)
+        summary["folder"] = str(Path(run_dir).parent)
+        label = f"{settings.get('task')}: " * several_tasks + _label(Path(run_dir), folder, settings)
+        if pool:
+            key = tuple(sorted((k, str(v)) for k, v in settings.items() if k not in POOL_IGNORES))
+            label = names.setdefault(key, label)
+        groups[label].append(summary)
     for runs in groups.values():
         runs.sort(key=lambda r: r["seed"] if r["seed"] is not None else -1)
     return dict(sorted(groups.items()))
@@ -127,12 +130,14 @@ def seeds_text(seeds) -> str:
 def results_table(groups: dict[str, list[dict]], levels=LEVELS, level: float = 0.95) -> str:
     """A page's results table: per setting the seeds, how many reached each test-success level,
     the median first env step at each level and the median final test success with a bootstrap
-    ``level`` interval (``median_interval``), and the fresh-reset success (final_test.json, 100
-    resets that training and its evaluations never use) where every run has one for its last row read."""
+    ``level`` interval (``median_interval``), the fresh-reset success (final_test.json, 100 resets
+    that training and its evaluations never use) where a run has one for its last row read, and the
+    success of the last epoch's training rollouts at their own behaviour goals (Fig. 4)."""
     pct = f"{level:.0%}"
     head = (["setting", "seeds", "env steps"] + [f"seeds reaching {x}" for x in levels]
             + [f"first step at {x}: median [{pct}]" for x in levels]
-            + [f"final test: median [{pct}]", f"fresh resets: median [{pct}]"])
+            + [f"final test: median [{pct}]", f"fresh resets: median [{pct}]",
+               f"final behaviour-goal success: median [{pct}]"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for setting, runs in groups.items():
         budget = min(r["env_steps"] for r in runs)  # a level not reached by then may be reached later
@@ -144,7 +149,8 @@ def results_table(groups: dict[str, list[dict]], levels=LEVELS, level: float = 0
             f"{value_cell(fresh, level)}, {len(fresh)} of {len(runs)} runs" if fresh else "-")
         span = f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}-{steps[-1]:,}"
         cells = ([setting, f"{len(runs)} ({seeds_text(r['seed'] for r in runs)})", span] + reached
-                 + firsts + [value_cell([r["final_test"] for r in runs], level), fresh_cell])
+                 + firsts + [value_cell([r["final_test"] for r in runs], level), fresh_cell,
+                             value_cell([r["final_behavior"] for r in runs], level)])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
