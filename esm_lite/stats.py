@@ -91,6 +91,8 @@ def _label(run_dir: Path, folder: Path, settings: dict) -> str:
     before that name."""
     relative = run_dir.parent.relative_to(folder) if run_dir.parent != folder else Path(folder.name)
     name, prefix = str(relative), f"{settings.get('critic')}-{settings.get('goals')}"
+    if "critic" not in settings:  # a run of other code (benchmarks/reference.py: stable-baselines3)
+        return name
     return name if relative.name.startswith(prefix) else f"{prefix} ({name})"
 
 
@@ -109,6 +111,8 @@ def group_runs(folders, until: int | None = None, pool: bool = False) -> dict[st
     for run_dir, folder, settings in found:
         summary = summarize_run(run_dir, until)
         summary["folder"] = str(Path(run_dir).parent)
+        if summary["seed"] is None:  # runs written by other code (benchmarks/reference.py) keep it in their settings
+            summary["seed"] = settings.get("seed")
         label = f"{settings.get('task')}: " * several_tasks + _label(Path(run_dir), folder, settings)
         if pool:
             key = tuple(sorted((k, str(v)) for k, v in settings.items() if k not in POOL_IGNORES))
@@ -190,10 +194,39 @@ def setup_table(groups: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
-def interval_report(folders, until: int | None = None, level: float = 0.95, pool: bool = False) -> str:
+def wall_table(groups: dict[str, list[dict]], level: float = 0.9, confidence: float = 0.95) -> str:
+    """Wall-clock per setting: seconds from the start of each run to its first evaluation with test
+    success >= ``level`` (progress.csv's wall_s), per seed and as a median with a bootstrap interval,
+    and the env steps per second over the whole run. Wall-clock is not deterministic: it depends on
+    what else shared the machine."""
+    head = ["setting", "seeds", f"s to test success >= {level} per seed", f"median [{confidence:.0%}]",
+            "env steps per s over the run (median)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for setting, runs in groups.items():
+        times, rates = [], []
+        for r in runs:
+            rows = Run(Path(r["run"])).rows()
+            times.append(next((row["wall_s"] for row in rows if row["test_success"] >= level), None))
+            if rows and rows[-1].get("wall_s"):
+                rates.append(rows[-1]["env_steps"] / rows[-1]["wall_s"])
+        per_seed = " / ".join("never" if t is None else f"{t:.1f}" for t in times)
+        cell = "-"  # a seed that never reached the level leaves the median's time unknown
+        if None not in times and len(times) > 1:
+            m, low, high = median_interval(times, confidence)
+            cell = f"{m:.1f} [{low:.1f}, {high:.1f}]"
+        rate = f"{statistics.median(rates):.0f}" if rates else "-"
+        lines.append(f"| {setting} | {len(runs)} ({seeds_text(r['seed'] for r in runs)}) | {per_seed} | {cell} | {rate} |")
+    return "\n".join(lines)
+
+
+def interval_report(folders, until: int | None = None, level: float = 0.95, pool: bool = False,
+                    wall: float | None = None) -> str:
     """Both tables of a results page for the runs under ``folders`` (read up to ``until`` env steps;
-    ``pool``: see ``group_runs``), and which folders each setting's runs came from."""
+    ``pool``: see ``group_runs``), and which folders each setting's runs came from; with ``wall``,
+    the wall-clock table (``wall_table``) at that test-success level instead."""
     groups = group_runs(folders, until, pool)
+    if wall is not None:
+        return wall_table(groups, wall, level)
     sources = "\n".join(f"- {s}: " + ", ".join(sorted({r['folder'] for r in runs})) for s, runs in groups.items())
     note = f" (every run read up to {until:,} env steps)" if until else ""
     return (f"Results{note}; intervals: bootstrap {level:.0%} interval of the median over seeds "

@@ -92,3 +92,11 @@ def test_report_interval_command(tmp_path, capsys):
     assert "bootstrap 95% interval" in out and "| uvfa-her | 2 (0, 1) |" in out
     assert not (tmp_path / "s" / "summary.csv").exists()  # --interval writes nothing
     assert main(["report", str(tmp_path / "s"), str(tmp_path / "s")]) == 2  # several folders: --interval only
+
+
+def test_wall_table_times_the_first_evaluation_at_a_level(tmp_path, capsys):
+    write_run(tmp_path / "s" / "uvfa-her" / "seed0", 0, [0.0, 1.0])  # wall_s 10 per epoch: 20 s to 0.9
+    write_run(tmp_path / "s" / "uvfa-her" / "seed1", 1, [1.0, 1.0])
+    assert main(["report", str(tmp_path / "s"), "--interval", "--wall", "0.9"]) == 0
+    out = capsys.readouterr().out
+    assert "| uvfa-her | 2 (0, 1) | 20.0 / 10.0 | 15.0 [10.0, 20.0] | 100 |" in out
