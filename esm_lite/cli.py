@@ -61,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "with a bootstrap 95%% interval, and the setup (esm_lite.stats); writes nothing")
     rep.add_argument("--wall", type=float, default=None, metavar="LEVEL", help="with --interval: instead, the "
                      "wall-clock of each run to its first test success >= LEVEL, and its env steps per second")
+    rep.add_argument("--final", nargs="+", default=None, metavar="COLUMN", help="with --interval: instead, the "
+                     "median over seeds of each run's last value of these progress.csv columns (e.g. farthest_cell)")
     rep.add_argument("--pool", action="store_true", help="with --interval: one row for the runs of equal settings "
                      "(but seed and budget) across the folders")
     ev = sub.add_parser("evaluate", help="test the last checkpoint of runs from fresh resets (more of them, and "
@@ -204,7 +206,8 @@ def report_command(args) -> int:
         print("error: give one folder (several only with --interval)", file=sys.stderr)
         return 2
     try:
-        print(interval_report(args.folder, until=args.until, pool=args.pool, wall=args.wall) if args.interval
+        print(interval_report(args.folder, until=args.until, pool=args.pool, wall=args.wall,
+                              final=args.final) if args.interval
               else report(args.folder[0], until=args.until))
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

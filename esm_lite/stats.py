@@ -219,14 +219,37 @@ def wall_table(groups: dict[str, list[dict]], level: float = 0.9, confidence: fl
     return "\n".join(lines)
 
 
+def final_table(groups: dict[str, list[dict]], columns, confidence: float = 0.95) -> str:
+    """Per setting, the median over seeds of each run's last value (at its last row read) of each
+    progress.csv column of ``columns`` (e.g. farthest_cell, goal_moved, psi_rank), with a bootstrap
+    interval."""
+    head = ["setting", "seeds"] + [f"final {c}: median [{confidence:.0%}]" for c in columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for setting, runs in groups.items():
+        cells = []
+        for column in columns:
+            last = []
+            for r in runs:
+                rows = [row for row in Run(Path(r["run"])).rows() if row["env_steps"] <= r["env_steps"]]
+                value = rows[-1].get(column) if rows else None
+                if isinstance(value, (int, float)) and not math.isnan(value):
+                    last.append(value)
+            cells.append(value_cell(last, confidence) if last else "-")
+        lines.append(f"| {setting} | {len(runs)} ({seeds_text(r['seed'] for r in runs)}) | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def interval_report(folders, until: int | None = None, level: float = 0.95, pool: bool = False,
-                    wall: float | None = None) -> str:
+                    wall: float | None = None, final=None) -> str:
     """Both tables of a results page for the runs under ``folders`` (read up to ``until`` env steps;
     ``pool``: see ``group_runs``), and which folders each setting's runs came from; with ``wall``,
-    the wall-clock table (``wall_table``) at that test-success level instead."""
+    the wall-clock table (``wall_table``) at that test-success level instead; with ``final``, the
+    last values of those progress.csv columns instead (``final_table``)."""
     groups = group_runs(folders, until, pool)
     if wall is not None:
         return wall_table(groups, wall, level)
+    if final:
+        return final_table(groups, final, level)
     sources = "\n".join(f"- {s}: " + ", ".join(sorted({r['folder'] for r in runs})) for s, runs in groups.items())
     note = f" (every run read up to {until:,} env steps)" if until else ""
     return (f"Results{note}; intervals: bootstrap {level:.0%} interval of the median over seeds "

@@ -100,3 +100,10 @@ def test_wall_table_times_the_first_evaluation_at_a_level(tmp_path, capsys):
     assert main(["report", str(tmp_path / "s"), "--interval", "--wall", "0.9"]) == 0
     out = capsys.readouterr().out
     assert "| uvfa-her | 2 (0, 1) | 20.0 / 10.0 | 15.0 [10.0, 20.0] | 100 |" in out
+
+
+def test_final_table_reads_each_runs_last_value_of_a_column(tmp_path, capsys):
+    write_run(tmp_path / "s" / "uvfa-her" / "seed0", 0, [0.0, 1.0])
+    write_run(tmp_path / "s" / "uvfa-her" / "seed1", 1, [0.0, 0.5])
+    assert main(["report", str(tmp_path / "s"), "--interval", "--final", "test_success"]) == 0
+    assert "| uvfa-her | 2 (0, 1) | 0.75 [0.50, 1.00] |" in capsys.readouterr().out
