@@ -7,7 +7,8 @@ plausible wrong answers (a sign error, a missing discount, an off-by-one).
 
     attempt(name, check, solution, reference, *args)
 
-runs one check in a notebook: it prints "correct" and returns ``solution`` when the check
+runs one check in a notebook (``reference`` left out: the one the check ``falls_back_to``, so
+that the check cell does not name the function that solves the exercise): it prints "correct" and returns ``solution`` when the check
 passes, prints "not attempted" and returns ``reference`` when the stub still raises
 NotImplementedError (the student edition, `python -m esm_lite notebooks`), and lets the
 AssertionError through when the answer is wrong, so that "run all" stops there.
@@ -16,10 +17,9 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 |---|---|---|---|
 | 01 | TD(0) update of the SR | ``check_td_sr_update`` | ``tabular.td_sr_update`` |
 | 01 | greedy diverse set U (Alg. 2 line 6) | ``check_select_diverse`` | ``matching.select_diverse`` |
-| 01 | Eq. (6) scores | ``check_goal_scores`` | ``matching.goal_scores`` |
-| 02 | Eq. (2) forward pass | ``check_successor_q`` | ``SuccessorCritic.forward`` |
+| 01 | Eq. (6) with the first-reach value | ``check_first_reach_scores`` | ``tabular.first_reach_scores`` |
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
-| 02 | one constrained block step | ``check_block_step`` | ``DDPG.block_step`` |
+| 02 | the alternating, bounded critic update | ``check_alternating_update`` | ``successor.alternating_update`` |
 | 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
 | 03 | OMEGA's low-density pick | ``check_lowest_density_achievable`` | ``goals.lowest_density_achievable`` |
 | 04 | did the block move? | ``check_goal_moved`` | ``buffer.goal_moved`` |
@@ -65,8 +65,22 @@ def eq6_goals(agent, phi_states, psi_U, candidates, k_g: int):
     return scores, matching.select_goals(scores, k_g)
 
 
-def attempt(name: str, check, solution, reference, *args):
-    """Run ``check(solution, *args)``; return the function the rest of the notebook uses."""
+def falls_back_to(reference):
+    """Mark a check with the function the rest of its notebook uses while the exercise is not
+    attempted, so that the check cell need not name it (the student edition does not show it)."""
+    def mark(check):
+        check.fallback = reference
+        return check
+    return mark
+
+
+def attempt(name: str, check, solution, reference=None, *args):
+    """Run ``check(solution, *args)``; return the function the rest of the notebook uses
+    (``reference``, by default the one the check ``falls_back_to``)."""
+    if reference is None:
+        reference = getattr(check, "fallback", None)
+        if reference is None:
+            raise ValueError(f"{name}: the check names no fallback (@falls_back_to); pass the reference")
     try:
         check(solution, *args)
     except NotImplementedError as err:
@@ -85,6 +99,7 @@ def _same(yours, want, what: str, atol: float = 1e-6) -> None:
 
 # ----- notebook 01 ----------------------------------------------------------------
 
+@falls_back_to(tabular.td_sr_update)
 def check_td_sr_update(update) -> None:
     """``update(M, s, s_next, gamma, alpha)`` changes M in place as M(s) <- M(s) + alpha [e_s + gamma M(s') - M(s)]."""
     rng = np.random.default_rng(1)
@@ -100,6 +115,7 @@ def check_td_sr_update(update) -> None:
                                "the target is e_s + gamma M(s'), and only row s moves")
 
 
+@falls_back_to(matching.select_diverse)
 def check_select_diverse(select) -> None:
     """``select(F, k, first)`` is the greedy max-min order: from ``first``, add argmin_j max_{u in U} F[j, u]."""
     rng = np.random.default_rng(2)
@@ -118,16 +134,27 @@ def check_select_diverse(select) -> None:
                                              "whose LARGEST similarity to U is SMALLEST, never one already in U")
 
 
-def check_goal_scores(score) -> None:
-    """``score(psi_U, phi_UG)`` with psi_U (k, d), phi_UG (k, n_g, d) is sum_i psi_i^T phi_ij, shape (n_g,)."""
-    rng = np.random.default_rng(3)
-    for k, n_g, d in ((4, 7, 3), (1, 5, 2), (6, 1, 4)):
-        psi_U, phi_UG = rng.normal(size=(k, d)), rng.normal(size=(k, n_g, d))
-        want = matching.goal_scores(psi_U, phi_UG)
-        with _without("esm_lite.matching.goal_scores", "esm_lite.matching.goal_scores_from_weights"):
-            yours = score(psi_U, phi_UG)
-        _same(yours, want,
-              f"scores for k = {k}, n_g = {n_g}, d = {d}: sum over i in U and over the d features")
+@falls_back_to(tabular.first_reach_scores)
+def check_first_reach_scores(score) -> None:
+    """``score(M_sa, M, s_U, a_U, candidates, gamma)`` is Eq. (6) with the first-reach goal value:
+    score_j = sum_i Q(s_i, a_i, g_j), (n_g,), checked against Q solved goal by goal (a first-passage
+    equation that never uses M), on U that holds candidate goals themselves."""
+    rng = np.random.default_rng(7)
+    four_rooms, corridor = tabular.gridworld("four_rooms"), tabular.parse_map("#######\n#S...G#\n#.#####\n#######", slip=0.2)
+    for env, gamma in ((four_rooms, 0.9), (corridor, 0.5), (four_rooms, 0.7)):
+        pi = rng.dirichlet(np.ones(env.n_actions), size=env.n_states)  # a random stochastic policy
+        M = tabular.successor_representation(tabular.policy_transition_matrix(env, pi), gamma)
+        M_sa = tabular.state_action_sr(env, pi, gamma)
+        k = min(8, env.n_states)
+        s_U, a_U = rng.choice(env.n_states, k, replace=False), rng.integers(env.n_actions, size=k)
+        candidates = np.unique(np.concatenate([s_U[: k // 2], rng.choice(env.n_states, 5)]))  # some g_j = s_i
+        want = np.array([tabular.first_reach_q(env, pi, g, gamma)[s_U, a_U].sum() for g in candidates])
+        with _without("esm_lite.tabular.first_reach_q", "esm_lite.tabular.first_reach_from_sr",
+                      "esm_lite.tabular.first_reach_scores"):
+            yours = score(M_sa, M, s_U, a_U, candidates, gamma)
+        _same(yours, want, f"scores of {len(candidates)} candidate goals (gamma {gamma}): the sum over U of the "
+                           "first-reach value Q(s_i, a_i, g_j); M(s, a, g) counts every visit to g, the one at "
+                           "time 0 when s = g included, and each return to g again", atol=1e-8)
 
 
 # ----- notebook 02 ----------------------------------------------------------------
@@ -158,60 +185,80 @@ def random_batch(seed: int, obs_dim: int, goal_dim: int, act_dim: int, B: int = 
             "action": np.clip(f(B, act_dim), -1, 1), "reward": (r.random(B) < 0.3).astype(np.float32)}
 
 
-def check_successor_q(q_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
-    """``q_fn(critic, obs, goal, action, phi_obs)`` equals the critic's Eq. (2), with and without unit heads."""
-    from .agent import SuccessorCritic
-
-    torch.manual_seed(1)
-    for unit in (True, False):
-        critic = SuccessorCritic(obs_dim, goal_dim, act_dim, 32, 2, 8, unit_features=unit)
-        args = torch.randn(7, obs_dim), torch.randn(7, goal_dim), torch.rand(7, act_dim), torch.randn(7, obs_dim)
-        with torch.no_grad():
-            want = critic(*args)
-            with _without("esm_lite.successor.successor_q", "esm_lite.agent.SuccessorCritic.forward"):
-                yours = q_fn(critic, *args)
-        _same(torch.as_tensor(yours).detach().numpy(), want.numpy(),
-              f"Q with unit_features={unit}: use critic.psi(obs, action) and critic.phi(phi_obs, goal), one Q per row")
+def _bootstrap_reference(agent, batch, phi_state):
+    from . import successor
+    return successor.bootstrap_target(agent, batch, phi_state)
 
 
+@falls_back_to(_bootstrap_reference)
 def check_bootstrap_target(target_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
     """``target_fn(agent, batch, phi_state)`` is the agent's own Eq. (3) target for both readings of phi."""
     for phi_state in ("current", "next"):
         for seed in (2, 5):
             agent, batch = toy_agent(obs_dim, goal_dim, act_dim, phi_state=phi_state), random_batch(seed, obs_dim, goal_dim, act_dim)
             want = agent.td_target(batch).numpy()
-            with torch.no_grad(), _without("esm_lite.successor.bootstrap_target", "esm_lite.agent.DDPG.td_target"):
+            with torch.no_grad(), _without("esm_lite.successor.bootstrap_target", "esm_lite.agent.DDPG.td_target",
+                                           "esm_lite.agent.DDPG.target_q"):
                 yours = torch.as_tensor(target_fn(agent, batch, phi_state)).numpy()
             _same(yours, want,
                   f"target ({phi_state} reading): r + gamma (1 - r) psi'(s', a')^T phi'(x, g) with the TARGET nets, "
                   "a' = pi'(s', g), clipped to [0, 1]", atol=1e-5)
 
 
-def check_block_step(step_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
-    """Two calls of ``step_fn(agent, block, batch)`` move ``block`` as ``DDPG.block_step`` does, and only it."""
-    for block, other in (("psi", "phi"), ("phi", "psi")):
-        yours, ref = toy_agent(obs_dim, goal_dim, act_dim, grad_clip=0.05), toy_agent(obs_dim, goal_dim, act_dim, grad_clip=0.05)
-        ref.load_state_dict(yours.state_dict())
-        nets = lambda agent: {"psi": agent.critic.psi_net, "phi": agent.critic.phi_net}  # noqa: E731
-        before = [p.clone() for p in nets(yours)[other].parameters()]
-        opt = yours.psi_opt if block == "psi" else yours.phi_opt
-        norms, real_step = [], opt.step
+def _alternating_reference(agent, batch_1, batch_2):
+    from . import successor
+    return successor.alternating_update(agent, batch_1, batch_2)
 
-        def measured_step(*args, **kwargs):  # the gradient norm as the optimiser sees it
-            norms.append(float(torch.norm(torch.stack([p.grad.norm() for p in nets(yours)[block].parameters()
-                                                        if p.grad is not None]))))
-            return real_step(*args, **kwargs)
-        for seed in (3, 6):  # two steps: gradients left from the first must not leak into the second
-            ref.block_step(block, random_batch(seed, obs_dim, goal_dim, act_dim))
-            with mock.patch.object(opt, "step", measured_step), _without("esm_lite.agent.DDPG.block_step"):
-                step_fn(yours, block, random_batch(seed, obs_dim, goal_dim, act_dim))
-        for p, q in zip(nets(yours)[block].parameters(), nets(ref)[block].parameters()):
-            assert torch.allclose(p, q, atol=1e-6), (f"{block}: parameters differ from DDPG.block_step: clear the "
-                                                     "gradients, back-propagate, clip this block's norm, step its optimiser")
-        assert all(torch.equal(p, b) for p, b in zip(nets(yours)[other].parameters(), before)), \
-            f"the {block} step moved {other}: step only the {block} block's optimiser"
-        assert len(norms) == 2, f"each call must step the {block} block's optimiser once; it stepped {len(norms)} times in 2 calls"
-        assert max(norms) <= 0.05 * (1 + 1e-5), f"gradient norm {max(norms):.3f} exceeds the bound grad_clip = 0.05"
+
+@falls_back_to(_alternating_reference)
+def check_alternating_update(update_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
+    """Two calls of ``update_fn(agent, batch_1, batch_2)`` move psi and phi as Alg. 1 lines 12-17
+    do: a bounded psi step on batch_1, then a bounded phi step on batch_2 (whose Q sees the moved
+    psi), each on the squared TD error against the fixed target; nothing else moves."""
+    grad_clip = 0.05
+    yours, ref = (toy_agent(obs_dim, goal_dim, act_dim, grad_clip=grad_clip) for _ in range(2))
+    ref.load_state_dict(yours.state_dict())
+    blocks = lambda agent: {"psi": agent.critic.psi_net, "phi": agent.critic.phi_net}  # noqa: E731
+
+    def record(agent, log):  # (block, gradient norm) at each optimiser step, as the optimiser sees it
+        patches = []
+        for block, opt in (("psi", agent.psi_opt), ("phi", agent.phi_opt)):
+            def step(*args, _block=block, _real=opt.step, **kwargs):
+                grads = [p.grad.norm() for p in blocks(agent)[_block].parameters() if p.grad is not None]
+                log.append((_block, float(torch.norm(torch.stack(grads))) if grads else 0.0))
+                return _real(*args, **kwargs)
+            patches.append(mock.patch.object(opt, "step", step))
+        return patches
+
+    fixed = [net for net in (yours.actor, yours.actor_target, yours.critic_target)]
+    before = [[p.clone() for p in net.parameters()] for net in fixed]
+    for seeds in ((3, 4), (6, 7)):  # two updates: a gradient left over from the first must not leak into the second
+        b1, b2 = (random_batch(s, obs_dim, goal_dim, act_dim) for s in seeds)
+        want_log, your_log = [], []
+        with contextlib.ExitStack() as stack:
+            for patch in record(ref, want_log):
+                stack.enter_context(patch)
+            _alternating_reference(ref, b1, b2)
+        with contextlib.ExitStack() as stack:
+            for patch in record(yours, your_log):
+                stack.enter_context(patch)
+            stack.enter_context(_without("esm_lite.agent.DDPG.block_step", "esm_lite.agent.DDPG.update",
+                                         "esm_lite.agent.DDPG.critic_loss", "esm_lite.successor.alternating_update"))
+            update_fn(yours, b1, b2)
+        order = [block for block, _ in your_log]
+        assert order == ["psi", "phi"], (f"the optimisers stepped as {order}: one step of psi's optimiser, then one "
+                                         "of phi's, per update")
+        for (block, mine), (_, theirs) in zip(your_log, want_log):
+            assert abs(mine - theirs) <= 1e-5 * max(1.0, theirs), (
+                f"the {block} step saw a gradient of norm {mine:.4g}, expected {theirs:.4g} (at most grad_clip = "
+                f"{grad_clip}): the gradient of THIS block only, of this step's loss only, its norm bounded on its own")
+        for block in ("psi", "phi"):
+            for p, q in zip(blocks(yours)[block].parameters(), blocks(ref)[block].parameters()):
+                assert torch.allclose(p, q, atol=1e-6), (
+                    f"{block} differs from Alg. 1's update: psi steps on batch_1, then phi on batch_2 with the "
+                    "moved psi, each on mean (Q - y)^2 with y the fixed TD target of the target networks")
+    assert all(torch.equal(p, b) for net, saved in zip(fixed, before) for p, b in zip(net.parameters(), saved)), \
+        "the actor or a target network moved: the critic update steps psi and phi only"
 
 
 # ----- notebook 03 ----------------------------------------------------------------

@@ -3,6 +3,8 @@ and helpers to look inside a trained critic.
 
 - ``successor_q``       Eq. (2) from the two heads: Q = psi(s, a)^T phi(s_phi, g)
 - ``bootstrap_target``  the TD target of Eq. (3) for either reading of phi, from the heads
+- ``alternating_update`` Alg. 1 lines 12-17: a bounded psi step on one minibatch, then a bounded phi step
+- ``plot_runs``         median and 25th-75th band of stored runs, one colour and a plain label per curve
 - ``load_run``          config, agent and replay buffer of a stored run (its checkpoint)
 - ``psi_similarity``    cosine similarities of psi over a batch of transitions (Sec. IV-B)
 - ``psi_spread``        how much psi varies over the buffer: quantiles of F, effective rank of Psi
@@ -47,6 +49,42 @@ def bootstrap_target(agent, batch: dict, phi_state: str) -> torch.Tensor:
         q_next = successor_q(agent.critic_target, o2, g, agent.actor_target(o2, g), x)
         r = agent.tensor(batch["reward"])
         return (r + agent.settings.gamma * (1.0 - r) * q_next).clamp(0.0, 1.0)
+
+
+def alternating_update(agent, batch_1: dict, batch_2: dict) -> None:
+    """The critic part of Alg. 1 (lines 12-17): one step of theta_1 (psi) on ``batch_1``, then one
+    of theta_2 (phi) on ``batch_2``, each on Eq. (3)'s squared TD error against the target
+    networks' fixed target, each step's gradient norm bounded by ``grad_clip`` (``DDPG.block_step``).
+    The phi step's Q sees the moved psi. ``DDPG.update`` does this, then the actor and the targets."""
+    agent.block_step("psi", batch_1)
+    agent.block_step("phi", batch_2)
+
+
+CURVE_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:gray")
+"""Distinct colours for the curves of one panel, in the order ``plot_runs`` is given them."""
+
+
+def plot_runs(ax, curves: dict, labels: dict, ylabel: str, colors=None, log: bool = False) -> None:
+    """Median and 25th-75th percentile band over seeds of the runs ``labels`` names, in its order:
+    ``curves`` as ``figures.load_curves`` gives them ({variant: (steps, values, n_seeds)}),
+    ``labels`` {variant: plain label}, ``colors`` {variant: colour} (default CURVE_COLORS in turn);
+    the legend gives each label and its number of seeds."""
+    missing = [name for name in labels if name not in curves]
+    if missing:
+        raise KeyError(f"no runs named {missing}; there are {sorted(curves)}")
+    for i, (name, label) in enumerate(labels.items()):
+        steps, values, n = curves[name]
+        color = (colors or {}).get(name, CURVE_COLORS[i % len(CURVE_COLORS)])
+        lo, hi = np.percentile(values, [25, 75], axis=0)
+        ax.plot(steps, np.median(values, axis=0), color=color, lw=2, label=f"{label} ({n} seed{'s' * (n != 1)})")
+        ax.fill_between(steps, lo, hi, color=color, alpha=0.2)
+    if log:
+        ax.set_yscale("log")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(left=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
 
 
 def load_run(run_dir: str | Path):

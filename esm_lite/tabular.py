@@ -245,6 +245,25 @@ def first_reach_q(env: GridWorld, pi, goal: int, gamma: float) -> np.ndarray:
     return env.P @ h
 
 
+def first_reach_from_sr(M_sa, M, gamma: float) -> np.ndarray:
+    """``first_reach_q`` for every goal at once, from the SR: splitting M at the first visit to g
+    (M(x, g) = M(g, g) E[gamma^sigma], sigma the first time at g from x) gives
+    M(s, a, g) = 1(s = g) + gamma M(g, g) Q(s, a, g); shape (S, A, S), last axis the goal."""
+    M_sa, M = np.asarray(M_sa, dtype=float), np.asarray(M, dtype=float)
+    S = M.shape[0]
+    if M_sa.ndim != 3 or M_sa.shape[0] != S or M_sa.shape[2] != S:
+        raise ValueError(f"M_sa must have shape (S, A, S) with S = {S}, got {M_sa.shape}")
+    return (M_sa - np.eye(S)[:, None, :]) / (_check_gamma(gamma) * np.diag(M))[None, None, :]
+
+
+def first_reach_scores(M_sa, M, states, actions, candidates, gamma: float) -> np.ndarray:
+    """Eq. (6) with the first-reach goal value instead of M: score_j = sum_i Q(s_i, a_i, g_j)
+    over the transitions (s_i, a_i) of U, for the candidate goals g_j; shape (n_g,)."""
+    Q = first_reach_from_sr(M_sa, M, gamma)
+    states, actions = np.asarray(states, dtype=int), np.asarray(actions, dtype=int)
+    return Q[states, actions][:, np.asarray(candidates, dtype=int)].sum(axis=0)
+
+
 def sample_transitions(env: GridWorld, pi, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """n transitions (s, s'), s uniform over states and s' ~ P_pi(s, .), for learning M by TD."""
     if n < 1:

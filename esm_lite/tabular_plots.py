@@ -47,7 +47,7 @@ def plot_td_error(n_updates, errors, gamma: float):
     ax.loglog(n_updates, errors, marker="o")
     ax.set_xlabel("TD(0) updates")
     ax.set_ylabel(r"$\max |M_{TD} - (I-\gamma P_\pi)^{-1}|$")
-    ax.set_title(f"TD estimate of the SR, gamma = {gamma}", fontsize=9)
+    ax.set_title(f"TD(0) estimate of the SR, constant step size, gamma = {gamma}", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -112,20 +112,30 @@ def plot_similarity(F, U, order=None, groups=None):
     return fig
 
 
-def plot_selection(env: GridWorld, sampled_states, U_states, goal_states, scores):
+def plot_selection(env: GridWorld, sampled_states, U_states, goal_states, scores,
+                   title: str = "Eq. (6) score of each goal; U numbered; goals starred"):
     """The n sampled states, the diverse set U (numbered in selection order) and the top k_g goals by Eq. (6)."""
-    fig, ax = plt.subplots(figsize=(4.8, 4.4))
-    _draw_grid(ax, env, scores, "Eq. (6) score of each goal; U numbered; goals starred", cmap="Greens")
+    return plot_selections(env, sampled_states, U_states, [(goal_states, scores, title)])
+
+
+def plot_selections(env: GridWorld, sampled_states, U_states, panels):
+    """``plot_selection`` for one or two scorings of the same U side by side: ``panels`` is a
+    list of (goal_states, scores, title), at most two."""
+    if not 1 <= len(panels) <= 2:
+        raise ValueError(f"one or two panels, got {len(panels)}")
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.4), squeeze=False)
     sampled = env.cells[np.asarray(sampled_states)]
-    ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled (n)", zorder=2)
-    goals = env.cells[np.asarray(goal_states)]  # the stars sit a third of a cell up-right, under U's numbers
-    ax.plot(goals[:, 1] + 0.3, goals[:, 0] - 0.3, "*", color="gold", markeredgecolor="k", markersize=12,
-            label="goals (k_g)", zorder=3)
-    for order, s in enumerate(U_states, start=1):
-        row, col = env.cells[s]
-        ax.text(col, row, str(order), ha="center", va="center", color="red", fontsize=8, fontweight="bold",
-                path_effects=[path_effects.withStroke(linewidth=2, foreground="white")], zorder=4)
-    ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
+    for ax, (goal_states, scores, title) in zip(axes[0], panels):
+        _draw_grid(ax, env, scores, title, cmap="Greens")
+        ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled (n)", zorder=2)
+        goals = env.cells[np.asarray(goal_states)]  # the stars sit a third of a cell up-right, under U's numbers
+        ax.plot(goals[:, 1] + 0.3, goals[:, 0] - 0.3, "*", color="gold", markeredgecolor="k", markersize=12,
+                label="goals (k_g)", zorder=3)
+        for order, s in enumerate(U_states, start=1):
+            row, col = env.cells[s]
+            ax.text(col, row, str(order), ha="center", va="center", color="red", fontsize=8, fontweight="bold",
+                    path_effects=[path_effects.withStroke(linewidth=2, foreground="white")], zorder=4)
+        ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
     fig.tight_layout()
     return fig
 

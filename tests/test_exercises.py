@@ -1,5 +1,6 @@
 """Every exercise check passes for the notebook's written-out solution (taken from the source
 notebook's ``exercise`` cell) and fails for plausible wrong answers."""
+import re
 from unittest.mock import MagicMock
 
 import nbformat
@@ -108,23 +109,26 @@ def test_select_diverse_check():
         fails(exercises.check_select_diverse, wrong)
 
 
-def test_goal_scores_check():
-    exercises.check_goal_scores(solution("01", "my_goal_scores"))
-    for wrong in (lambda psi_U, phi_UG: np.einsum("kd,kgd->kg", psi_U, phi_UG),      # no sum over U
-                  lambda psi_U, phi_UG: np.einsum("kd,kgd->g", psi_U, phi_UG) / len(psi_U),  # a mean
-                  lambda psi_U, phi_UG: np.einsum("d,kgd->g", psi_U[0], phi_UG)):     # one psi for all of U
-        fails(exercises.check_goal_scores, wrong)
+def first_reach_variant(indicator=True, discount=True, own_diagonal=False, raw_m=False, mean=False):
+    def score(M_sa, M, s_U, a_U, candidates, gamma):
+        M_UG = M_sa[s_U, a_U][:, candidates]
+        if raw_m:
+            return M_UG.sum(axis=0)
+        at_goal = (s_U[:, None] == candidates[None, :]) if indicator else 0.0
+        diagonal = M[s_U, s_U][:, None] if own_diagonal else M[candidates, candidates][None, :]
+        Q_UG = (M_UG - at_goal) / ((gamma if discount else 1.0) * diagonal)
+        return Q_UG.mean(axis=0) if mean else Q_UG.sum(axis=0)
+    return score
+
+
+def test_first_reach_scores_check():
+    exercises.check_first_reach_scores(solution("01", "my_first_reach_scores"))
+    exercises.check_first_reach_scores(first_reach_variant())  # the variant machinery itself is right
+    for wrong in (dict(indicator=False), dict(discount=False), dict(own_diagonal=True), dict(raw_m=True), dict(mean=True)):
+        fails(exercises.check_first_reach_scores, first_reach_variant(**wrong))
 
 
 # ----- notebook 02 -----------------------------------------------------------------
-
-def test_successor_q_check():
-    exercises.check_successor_q(solution("02", "my_successor_q"))
-    for wrong in (lambda c, o, g, a, po: (c.psi_net(torch.cat([o, a], -1)) * c.phi_net(torch.cat([po, g], -1))).sum(-1),
-                  lambda c, o, g, a, po: (c.psi(o, a) * c.phi(o, g)).sum(-1),           # phi of the wrong state
-                  lambda c, o, g, a, po: (c.psi(o, a) * c.phi(po, g)).sum(0)):          # sum over the batch
-        fails(exercises.check_successor_q, wrong)
-
 
 def bootstrap_variant(online=False, no_alive=False, no_clip=False, swap_states=False):
     def target(agent, batch, phi_state):
@@ -147,26 +151,75 @@ def test_bootstrap_target_check():
         fails(exercises.check_bootstrap_target, bootstrap_variant(**wrong))
 
 
-def block_step_variant(clip=True, zero_grad=True, both_blocks=False, other_opt=False):
-    def step(agent, block, batch):
-        net = agent.critic.psi_net if block == "psi" else agent.critic.phi_net
-        opt = agent.psi_opt if (block == "psi") != other_opt else agent.phi_opt
-        loss = agent.critic_loss(batch)
-        if zero_grad:
+def alternating_variant(joint=False, leak=False, clip=True, clip_total=False, same_batch=False, online_target=False):
+    def update(agent, batch_1, batch_2):
+        def loss_of(batch):
+            if online_target:
+                with torch.no_grad():
+                    o2, g2 = agent.inputs(batch["next_obs"], batch["goal"])
+                    q2 = agent.critic(o2, g2, agent.actor(o2, g2), agent.phi_inputs(batch)[1])
+                    r = agent.tensor(batch["reward"])
+                    y = (r + agent.settings.gamma * (1 - r) * q2).clamp(0, 1)
+            else:
+                y = agent.td_target(batch)
+            o, g = agent.inputs(batch["obs"], batch["goal"])
+            return ((agent.critic(o, g, agent.tensor(batch["action"]), agent.phi_inputs(batch)[0]) - y) ** 2).mean()
+        if joint:  # one loss, both blocks stepped from it: phi's step does not see the moved psi
+            loss = loss_of(batch_1)
             agent.critic.zero_grad()
-        loss.backward()
-        if clip:
-            params = agent.critic.parameters() if both_blocks else net.parameters()
-            torch.nn.utils.clip_grad_norm_(params, agent.settings.grad_clip)
-        opt.step()
-    return step
+            loss.backward()
+            for block, opt in (("psi", agent.psi_opt), ("phi", agent.phi_opt)):
+                torch.nn.utils.clip_grad_norm_(agent.block_parameters(block), agent.settings.grad_clip)
+                opt.step()
+            return
+        for block, batch in (("psi", batch_1), ("phi", batch_1 if same_batch else batch_2)):
+            params = agent.block_parameters(block)
+            opt = agent.psi_opt if block == "psi" else agent.phi_opt
+            loss = loss_of(batch)
+            if not leak:
+                agent.critic.zero_grad()
+            loss.backward()
+            if clip:
+                torch.nn.utils.clip_grad_norm_(agent.critic.parameters() if clip_total else params, agent.settings.grad_clip)
+            opt.step()
+    return update
 
 
-def test_block_step_check():
-    exercises.check_block_step(solution("02", "my_block_step"))
-    exercises.check_block_step(block_step_variant())
-    for wrong in dict(clip=False), dict(zero_grad=False), dict(both_blocks=True), dict(other_opt=True):
-        fails(exercises.check_block_step, block_step_variant(**wrong))
+def test_alternating_update_check():
+    exercises.check_alternating_update(solution("02", "my_alternating_update"))
+    exercises.check_alternating_update(alternating_variant())
+    for wrong in (dict(joint=True), dict(leak=True), dict(clip=False), dict(clip_total=True), dict(same_batch=True),
+                  dict(online_target=True)):
+        fails(exercises.check_alternating_update, alternating_variant(**wrong))
+
+
+def test_an_update_that_clears_its_gradients_afterwards_passes():
+    def tidy(agent, batch_1, batch_2):
+        solution("02", "my_alternating_update")(agent, batch_1, batch_2)
+        agent.critic.zero_grad(set_to_none=True)
+    exercises.check_alternating_update(tidy)
+
+
+FALLBACKS_01_02 = {"check_td_sr_update": "td_sr_update", "check_select_diverse": "select_diverse",
+                   "check_first_reach_scores": "first_reach_scores", "check_bootstrap_target": "bootstrap_target",
+                   "check_alternating_update": "alternating_update"}
+
+
+def test_a_stub_gets_the_checks_fallback_and_no_check_cell_of_01_02_names_it():
+    def stub_fn(*args):
+        raise NotImplementedError("stub")
+    for name in FALLBACKS_01_02:
+        check = getattr(exercises, name)
+        assert exercises.attempt("Exercise", check, stub_fn) is check.fallback
+    solvers = set(FALLBACKS_01_02.values()) | {"block_step", "td_target", "first_reach_q", "first_reach_from_sr", "update"}
+    for notebook in ("01", "02"):
+        path = next(p for p in editions.sources() if p.name.startswith(notebook))
+        checks = [c.source for c in editions.student(nbformat.read(path, as_version=4)).cells if "check" in editions.tags(c)]
+        assert len(checks) >= 2, f"{path.name}: at least two checked exercises"
+        for source in checks:
+            assert any(f"exercises.{n}," in source for n in FALLBACKS_01_02), source
+            named = solvers & set(re.findall(r"\w+", source))
+            assert not named, f"{path.name}: the check cell {source!r} names {named}"
 
 
 # ----- notebook 03 -----------------------------------------------------------------
@@ -238,22 +291,14 @@ def test_lowest_density_check():
 @pytest.mark.parametrize("check, reference", [
     (exercises.check_td_sr_update, lambda *a: exercises.tabular.td_sr_update(*a)),
     (exercises.check_select_diverse, lambda F, k, first: exercises.matching.select_diverse(F, k, first=first)),
-    (exercises.check_goal_scores, lambda *a: exercises.matching.goal_scores(*a)),
-    (exercises.check_successor_q, lambda critic, *a: critic(*a)),
+    (exercises.check_first_reach_scores, lambda *a: exercises.tabular.first_reach_scores(*a)),
     (exercises.check_bootstrap_target, lambda agent, batch, phi_state: agent.td_target(batch)),
-    (exercises.check_block_step, lambda agent, block, batch: agent.block_step(block, batch)),
+    (exercises.check_alternating_update, lambda agent, b1, b2: (agent.block_step("psi", b1), agent.block_step("phi", b2))),
     (exercises.check_lowest_density_achievable, lambda *a: goals.lowest_density_achievable(*a)),
-], ids=["td", "select", "scores", "q", "target", "block", "pick"])
+], ids=["td", "select", "first-reach", "target", "alternating", "pick"])
 def test_a_stub_that_calls_the_package_is_refused(check, reference):
     with pytest.raises(AssertionError, match="switches off"):
         check(reference)
-
-
-def test_a_block_step_that_clears_its_gradients_afterwards_passes():
-    def tidy(agent, block, batch):
-        solution("02", "my_block_step")(agent, block, batch)
-        agent.critic.zero_grad(set_to_none=True)
-    exercises.check_block_step(tidy)
 
 
 def test_select_diverse_check_catches_members_picked_again():
@@ -319,8 +364,8 @@ def test_future_steps_check():
 # ----- the student edition's stubs ---------------------------------------------------
 
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
-                                            ("01", "my_goal_scores"), ("02", "my_successor_q"),
-                                            ("02", "my_bootstrap_target"), ("02", "my_block_step"),
+                                            ("01", "my_first_reach_scores"),
+                                            ("02", "my_bootstrap_target"), ("02", "my_alternating_update"),
                                             ("03", "my_eq6_goals"), ("03", "my_lowest_density_achievable"),
                                             ("04", "my_goal_moved"), ("04", "my_future_steps")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):

@@ -239,3 +239,29 @@ def test_the_goal_reading_of_phi_ignores_the_state():
     other = agent.tensor(np.random.default_rng(9).normal(size=batch["obs"].shape))
     assert torch.equal(agent.critic.phi(o, g), agent.critic.phi(other, g))
     assert agent.critic.phi_net[0].in_features == batch["goal"].shape[1]
+
+
+def test_alternating_update_is_the_critic_part_of_a_full_update():
+    agent = make_agent()
+    reference = copy.deepcopy(agent)
+    b1, b2 = make_batch(0), make_batch(1)
+    successor.alternating_update(agent, b1, b2)
+    reference.update(b1, b2)
+    assert same(params(reference.critic), params(agent.critic))
+
+
+def test_plot_runs_draws_one_colour_and_a_plain_label_per_curve():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = np.arange(1, 6) * 500.0
+    curves = {"a_x=1": (steps, np.zeros((3, 5)), 3), "b": (steps, np.ones((2, 5)), 2)}
+    fig, ax = plt.subplots()
+    successor.plot_runs(ax, curves, {"a_x=1": "first", "b": "second"}, "y")
+    lines = ax.get_lines()
+    assert [line.get_label() for line in lines] == ["first (3 seeds)", "second (2 seeds)"]
+    assert len({line.get_color() for line in lines}) == 2
+    with pytest.raises(KeyError, match="no runs named"):
+        successor.plot_runs(ax, curves, {"c": "third"}, "y")
+    plt.close(fig)

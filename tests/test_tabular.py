@@ -142,3 +142,19 @@ def test_first_reach_q_is_m_over_its_revisit_factor(four_rooms):
                                     env.goal, 0.9)
     neighbour = int(np.flatnonzero(env.shortest_path_lengths(env.goal) == 1)[0])
     assert Q_small[neighbour].max() == pytest.approx(1.0)
+
+
+def test_first_reach_from_sr_is_first_reach_q_for_every_goal(four_rooms):
+    rng = np.random.default_rng(3)
+    pi = rng.dirichlet(np.ones(four_rooms.n_actions), size=four_rooms.n_states)
+    gamma = 0.8
+    M = tabular.successor_representation(tabular.policy_transition_matrix(four_rooms, pi), gamma)
+    M_sa = tabular.state_action_sr(four_rooms, pi, gamma)
+    Q = tabular.first_reach_from_sr(M_sa, M, gamma)
+    for goal in (0, four_rooms.goal, 50):  # the goal's own row included: M(g, a, g) counts the visit at time 0
+        np.testing.assert_allclose(Q[:, :, goal], tabular.first_reach_q(four_rooms, pi, goal, gamma), atol=1e-10)
+    s_U, a_U, candidates = np.array([0, 5, 50]), np.array([1, 2, 3]), np.array([0, 50, 7])
+    np.testing.assert_allclose(tabular.first_reach_scores(M_sa, M, s_U, a_U, candidates, gamma),
+                               Q[s_U, a_U][:, candidates].sum(axis=0))
+    with pytest.raises(ValueError, match="M_sa must have shape"):
+        tabular.first_reach_from_sr(M, M, gamma)
