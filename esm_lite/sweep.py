@@ -109,14 +109,23 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
     for key in grid:
         if settings.get(key) is not None:
             raise ValueError(f"{key} is both a fixed setting (--{key.replace('_', '-')}) and a --grid key; give it once")
-    jobs, stuck = [], []
+    jobs = []
     for seed, combo in itertools.product(seeds, list(itertools.product(*grid.values())) if grid else [()]):
         # seed-major: an interrupted sweep leaves every setting with the same seeds done
         point = {**{k: v for k, v in settings.items() if v is not None}, **dict(zip(grid, combo))}
         task = point.pop("task", TrainConfig.task)
         config = TrainConfig.for_task(task, **{**point, "seed": seed})
         named = set(grid) | {k for k, v in settings.items() if v is not None and k != "task"}
-        job = Job(config, Path(out) / setting_name(config, named) / f"seed{seed}")
+        jobs.append(Job(config, Path(out) / setting_name(config, named) / f"seed{seed}"))
+    return check_jobs(jobs)
+
+
+def check_jobs(jobs: list[Job]) -> list[Job]:
+    """``jobs``, once every existing folder among them is checked to hold the same settings and,
+    where it is to be continued, its checkpoint (one error names every run that cannot be)."""
+    stuck = []
+    for job in jobs:
+        config = job.config
         if job.action != "start":
             try:  # the same settings, or an error
                 Run(job.out).check_can_start(config, resume=True)
@@ -128,7 +137,6 @@ def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]
                     Run(job.out).check_can_continue(config.steps)
                 except ValueError:
                     stuck.append(job.out)
-        jobs.append(job)
     if stuck:
         raise ValueError(f"{len(stuck)} run(s) of this sweep hold progress but no checkpoint.pt (checkpoints are not "
                          "committed), so they cannot be continued: give a --steps they already hold to use them "
