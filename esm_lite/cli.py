@@ -65,6 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
                      "median over seeds of each run's last value of these progress.csv columns (e.g. farthest_cell)")
     rep.add_argument("--pool", action="store_true", help="with --interval: one row for the runs of equal settings "
                      "(but seed and budget) across the folders")
+    rep.add_argument("--analysis", default=None, help="instead, an analysis of the METHOD/seedK runs in the folder "
+                     "(esm_lite.analyses): methods, moved, collapse, psi, where-u, greedy")
+    rep.add_argument("--methods", nargs="+", default=None, help="with --analysis: the METHOD folders to read")
+    rep.add_argument("--window", type=int, default=20_000, help="with --analysis moved: env steps per window")
     ev = sub.add_parser("evaluate", help="test the last checkpoint of runs from fresh resets (more of them, and "
                         "never used in training or its evaluations); writes RUN/final_test.json, which report reads")
     ev.add_argument("folders", nargs="+", help="run folders, or sweep folders (every run under them)")
@@ -205,6 +209,16 @@ def report_command(args) -> int:
     if not args.interval and len(args.folder) > 1:
         print("error: give one folder (several only with --interval)", file=sys.stderr)
         return 2
+    if args.analysis:
+        from .analyses import analyse
+
+        try:
+            print(analyse(args.analysis, args.folder[0], args.methods,
+                          **({"window": args.window, "until": args.until} if args.analysis == "moved" else {})))
+        except (FileNotFoundError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        return 0
     try:
         print(interval_report(args.folder, until=args.until, pool=args.pool, wall=args.wall,
                               final=args.final) if args.interval

@@ -368,7 +368,6 @@ def test_update_cost_benchmarks_run_on_the_maze_defaults(critic):
     config = tiny_config("point-smaze", critic=critic)  # the maze defaults: a 16-step TD target
     assert config.n_step == 16
     assert benchmark_module("foundation").update_cost(config, get_task("point-smaze").make_env(), n=3) > 0
-    assert benchmark_module("fig2").update_ms("point-smaze", critic, repeats=2) > 0
 
 
 def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):

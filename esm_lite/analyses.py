@@ -1,0 +1,231 @@
+"""Analyses of stored runs beyond a figure, as text tables: one function each, in ``ANALYSES``.
+
+    python -m esm_lite report data/fig2/point-smaze --analysis methods    # the Fig. 2 table per method
+    python -m esm_lite report data/fig2/point-smaze --analysis collapse   # where ESM's behaviour goals lay
+    python -m esm_lite report data/fig2/point-smaze --analysis psi        # psi's spread (needs checkpoints)
+    python -m esm_lite report data/fig2/point-smaze --analysis where-u    # where Alg. 2's pieces lie (checkpoints)
+    python -m esm_lite report data/fig2/point-smaze --analysis greedy     # does a push straight at the goal solve the maze
+    python -m esm_lite report data/fig2/fetch-push --analysis moved --methods successor-her successor-omega
+
+Each takes a folder of ``METHOD/seedK/`` run folders (the runs of one task: Fig. 2's
+``data/fig2/TASK/``), and ``methods``, the METHOD folders to read (each analysis has its default).
+The notebooks and results pages call the functions; the command prints what they return.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .figures import behaviour_goal_stats, curves_on_step_grid, fig2_budget, moved_by_window, steps_to
+from .methods import style
+from .runs import read_progress
+
+
+def task_of(folder: str | Path) -> str:
+    """The task of the runs under ``folder`` (their config.json)."""
+    config = next(Path(folder).glob("**/seed*/config.json"), None)
+    if config is None:
+        raise FileNotFoundError(f"no runs under {folder} (no METHOD/seedK/config.json)")
+    return json.loads(config.read_text())["settings"]["task"]
+
+
+def _progress(folder: Path, method: str) -> list[list[dict]]:
+    return [rows for p in sorted((folder / method).glob("seed*/progress.csv")) if (rows := read_progress(p))]
+
+
+def rollout_success(folder: Path, method: str) -> list[float]:
+    """Per seed: the share of training rollouts after the warm-up that reached their behaviour goal."""
+    out = []
+    for path in sorted((folder / method).glob("seed*/rollouts.csv")):
+        warmup = json.loads((path.parent / "config.json").read_text())["settings"]["selector_warmup"]
+        with open(path, newline="") as fh:
+            reached = [int(r["reached"]) for r in csv.DictReader(fh) if int(r["episode"]) >= warmup]
+        out.append(float(np.mean(reached)) if reached else float("nan"))
+    return out
+
+
+def test_at(runs: list[list[dict]], mark: float) -> tuple[float, int, int] | None:
+    """(median, seeds read, seeds) of each seed's last evaluation at or before ``mark`` env steps,
+    over the seeds that ran that far; None when none did."""
+    values = [[r for r in rows if r["env_steps"] <= mark][-1]["test_success"]
+              for rows in runs if rows[0]["env_steps"] <= mark <= rows[-1]["env_steps"]]
+    return (float(np.median(values)), len(values), len(runs)) if values else None
+
+
+def method_table(folder: str | Path, methods=None) -> str:
+    """Per method: median test success at a quarter, half, three quarters and all of the budget,
+    env steps to 0.5 and 0.9 median success, behaviour-goal success (final, and over all
+    rollouts after the warm-up), wall-clock per run, and each seed's last test success."""
+    folder = Path(folder)
+    test = curves_on_step_grid(folder, "test_success")
+    behavior = curves_on_step_grid(folder, "behavior_success")
+    planned = fig2_budget(folder)
+    marks = [planned * f for f in (0.25, 0.5, 0.75, 1.0)]
+    lines = [f"{folder}: budget {planned:,} env steps per run; median over seeds, each read at its last evaluation at "
+             "or before the mark, over the seeds that ran that far ('(n/N)' where fewer than all did)",
+             f"{'method':22s} seeds  reached " + " ".join(f"test@{m / 1e3:.0f}k" for m in marks)
+             + "   to 0.5   to 0.9  behav(final) behav(all)  wall/run"]
+    for method, (steps, values, n) in test.items():
+        if methods is not None and method not in methods:
+            continue
+        runs = _progress(folder, method)
+        at = [("       -" if x is None else f"{x[0]:8.2f}" if x[1] == x[2] else f"{x[0]:.2f}({x[1]}/{x[2]})".rjust(8))
+              for x in (test_at(runs, m) for m in marks)]
+        reach = [steps_to(steps, values, level) for level in (0.5, 0.9)]
+        ever = sum(max(r["test_success"] for r in rows) >= 0.5 for rows in runs)
+        lines.append(f"{style(method)['label']:22s} {n:5d} {steps[-1]:8,.0f} " + " ".join(at)
+                     + "  " + "  ".join(f"{r:7,.0f}" if r else "  never" for r in reach)
+                     + f"  {np.median(behavior[method][1][:, -1]):11.2f} {np.median(rollout_success(folder, method)):10.2f}"
+                     + f"  {np.median([rows[-1]['wall_s'] for rows in runs]) / 60:6.1f} min  ever>=0.5 {ever}/{len(runs)}; "
+                     + "last test per seed: " + " ".join(f"{rows[-1]['test_success']:.1f}" for rows in runs))
+    return "\n".join(lines)
+
+
+def moved(folder: str | Path, methods=None, window: int = 20_000, until: int | None = None) -> str:
+    """On a Fetch task, per method and window of ``window`` env steps up to ``until`` (default: the
+    steps every run of these methods holds): the share of training rollouts that moved the block,
+    median over seeds and each seed, with each seed's first test success >= 0.5 and its last 5
+    evaluations (figures.moved_by_window)."""
+    edges, table = moved_by_window(folder, methods, window, until)
+    until = edges[-1]
+    lines = [f"{folder}: share of training rollouts that moved the block, per {window:,}-step window up to {until:,} env "
+             "steps (median of seeds, then each seed); test success: first evaluation >= 0.5 per seed, mean of the "
+             f"last 5 evaluations up to {until:,}",
+             f"{'method':28s} seeds " + " ".join(f"{a / 1e3:.0f}-{b / 1e3:.0f}k".rjust(8) for a, b in zip(edges, edges[1:]))]
+    for method, seeds in table.items():
+        shares = np.array([s["moved"] for s in seeds])
+        lines.append(f"{method:28s} {len(seeds):5d} " + " ".join(f"{x:8.1%}" for x in np.median(shares, axis=0)))
+        for s in seeds:
+            first = "never" if s["first_0.5"] is None else f"{s['first_0.5']:,.0f}"
+            lines.append(f"{'':22s} {s['seed']:>11s} " + " ".join(f"{x:8.1%}" for x in s["moved"])
+                         + f"   first >= 0.5: {first}; last 5 tests {s['last_5_tests']:.2f}")
+    return "\n".join(lines)
+
+
+def collapse(folder: str | Path, methods=("successor-esm",)) -> str:
+    """Per seed, in thirds of its training rollouts after the warm-up: the behaviour goals' mean
+    distance from the start cell, the share within delta_g of it, the mean rollout length and the
+    share of rollouts that reached their goal (figures.behaviour_goal_stats); a maze task."""
+    from .tasks import get_task
+
+    folder, task = Path(folder), task_of(folder)
+    t = get_task(task)
+    lines = [f"{task}: behaviour goals relative to the start cell {t.cell_xy('r').tolist()} (delta_g "
+             f"{t.distance_threshold}); each cell: first / second / last third of the rollouts after the warm-up",
+             f"{'method':16s} {'seed':6s} {'distance from start':>22s} {'share within delta_g':>22s} "
+             f"{'rollout length':>18s} {'reached':>20s}"]
+    for method in methods:
+        for run in sorted((folder / method).glob("seed*")):
+            stats = behaviour_goal_stats(run, task)
+            if stats is None:
+                continue
+
+            def cell(name, fmt):
+                return " / ".join(fmt.format(x) for x in stats[name])
+            lines.append(f"{method:16s} {run.name:6s} {cell('distance', '{:.2f}'):>22s} "
+                         f"{cell('near_start', '{:.0%}'):>22s} {cell('length', '{:.0f}'):>18s} "
+                         f"{cell('reached', '{:.2f}'):>20s}")
+    return "\n".join(lines)
+
+
+def psi(folder: str | Path, methods=("successor-esm",)) -> str:
+    """Per seed with a checkpoint on this machine: how much psi varies over its final buffer
+    (successor.psi_spread: percentiles of F over 256 transitions, effective rank of Psi)."""
+    from .successor import load_run, psi_spread
+
+    folder = Path(folder)
+    lines = [f"{folder}: psi at the end of each run, 256 transitions from its buffer (F off the diagonal)",
+             f"{'method':16s} {'seed':6s} {'F 5%':>6s} {'F 50%':>6s} {'F 95%':>6s} {'eff. rank':>9s}"]
+    for method in methods:
+        for run in sorted((folder / method).glob("seed*")):
+            if not (run / "checkpoint.pt").exists():
+                lines.append(f"{method:16s} {run.name:6s} (no checkpoint here: checkpoints are not committed)")
+                continue
+            _, agent, buffer = load_run(run)
+            x = psi_spread(agent, buffer)
+            lines.append(f"{method:16s} {run.name:6s} {x['F_p05']:6.2f} {x['F_p50']:6.2f} {x['F_p95']:6.2f} "
+                         f"{x['effective_rank']:9.2f}")
+    return "\n".join(lines)
+
+
+def where_u(folder: str | Path, methods=("successor-esm",), draws: int = 5) -> str:
+    """Per seed with a checkpoint here: where Alg. 2's pieces lie on its final buffer, in map cells
+    from the start along the maze (the goal cell is MazeCoverage.goal_distance away): the n
+    sampled transitions, the diverse set U, the n_g candidates and the k_g chosen goals; medians
+    over ``draws`` selections, and the share of U in the start cell."""
+    from .goals import successor_matching
+    from .successor import load_run
+    from .tasks import MazeCoverage, get_task
+
+    folder = Path(folder)
+    t = get_task(task_of(folder))
+    coverage = MazeCoverage(t)
+    cells = lambda xy: coverage.distance[tuple(t.maze_cells(xy).T)]  # noqa: E731
+    lines = [f"{task_of(folder)}: map cells from the start (goal cell: "
+             f"{coverage.goal_distance}); medians over {draws} selections on each run's final buffer",
+             f"{'method':16s} {'seed':6s} {'sampled':>8s} {'U':>6s} {'U at start':>10s} {'candidates':>10s} {'chosen':>7s}"]
+    for method in methods:
+        for run in sorted((folder / method).glob("seed*")):
+            if not (run / "checkpoint.pt").exists():
+                lines.append(f"{method:16s} {run.name:6s} (no checkpoint here: checkpoints are not committed)")
+                continue
+            config, agent, buffer = load_run(run)
+            parts = {"sampled": [], "U": [], "candidates": [], "chosen": []}
+            for d in range(draws):
+                x = successor_matching(buffer, agent, np.random.default_rng(d), config.n, config.k, config.n_g, config.k_g)
+                states = buffer.ag[x["ep"], x["t"]]
+                parts["sampled"].append(cells(states))
+                parts["U"].append(cells(states[x["U"]]))
+                parts["candidates"].append(cells(x["candidates"]))
+                parts["chosen"].append(cells(x["goals"]))
+            med = {k: float(np.median(np.concatenate(v))) for k, v in parts.items()}
+            at_start = float(np.mean(np.concatenate(parts["U"]) == 0))
+            lines.append(f"{method:16s} {run.name:6s} {med['sampled']:8.0f} {med['U']:6.0f} {at_start:10.0%} "
+                         f"{med['candidates']:10.0f} {med['chosen']:7.0f}")
+    return "\n".join(lines)
+
+
+def greedy(folder: str | Path | None = None, tasks=None, episodes: int = 10) -> str:
+    """How often a scripted controller that always pushes straight at the desired goal (full force,
+    no learning) reaches it, on the maze of the runs under ``folder`` (or on ``tasks``): a maze it
+    solves needs no exploration."""
+    from .tasks import get_task
+
+    tasks = tasks or [task_of(folder)]
+    lines = []
+    for name in tasks:
+        t = get_task(name)
+        env, hits, steps = t.make_env(), 0, []
+        for seed in range(episodes):
+            obs, _ = env.reset(seed=seed)
+            for step in range(env.spec.max_episode_steps):
+                direction = obs["desired_goal"] - obs["achieved_goal"]
+                obs, *_ = env.step(np.clip(direction / np.linalg.norm(direction), -1, 1))
+                if t.success(obs["achieved_goal"][None], obs["desired_goal"][None])[0]:
+                    hits, steps = hits + 1, steps + [step + 1]
+                    break
+        env.close()
+        lines.append(f"{name:13s} push straight at the goal: reached in {hits}/{episodes} resets"
+                     + (f" (median {np.median(steps):.0f} steps)" if steps else ""))
+    return "\n".join(lines)
+
+
+ANALYSES = {"methods": method_table, "moved": moved, "collapse": collapse, "psi": psi, "where-u": where_u, "greedy": greedy}
+"""``python -m esm_lite report FOLDER --analysis NAME``: name -> function(folder, methods=..., ...)."""
+
+
+def analyse(name: str, folder: str | Path, methods=None, **options) -> str:
+    """The analysis ``name`` of the runs under ``folder``; an unknown name is refused with the known ones."""
+    if name not in ANALYSES:
+        raise ValueError(f"unknown analysis {name!r}; choose one of: {', '.join(ANALYSES)}")
+    if not Path(folder).is_dir():
+        raise FileNotFoundError(f"no folder {folder}: give a folder of METHOD/seedK runs (e.g. data/fig2/point-smaze)")
+    kwargs = {"methods": tuple(methods)} if methods else {}
+    if name == "moved":
+        kwargs.update(options)
+    if name == "greedy":
+        return greedy(folder)
+    return ANALYSES[name](folder, **kwargs)

@@ -1,0 +1,36 @@
+"""esm_lite.analyses (python -m esm_lite report FOLDER --analysis NAME): the tables read from stored runs."""
+import pytest
+
+from esm_lite.analyses import ANALYSES, analyse, task_of
+from esm_lite.cli import main
+from esm_lite.figures import DATA
+
+SMAZE, PUSH = DATA / "fig2" / "point-smaze", DATA / "fig2" / "fetch-push"
+
+
+def test_the_method_table_has_a_row_per_method_of_the_folder():
+    table = analyse("methods", SMAZE)
+    assert "budget 30,000 env steps per run" in table
+    for label in ("HER (UVFA)", "ACHIEVED (UVFA)", "OMEGA (UVFA)", "ESM (successor)"):
+        row = next(line for line in table.splitlines() if line.startswith(label))
+        assert row.split()[2] == "10" and "last test per seed:" in row
+    assert "HER (UVFA)" not in analyse("methods", SMAZE, methods=["successor-esm"])
+
+
+def test_collapse_moved_and_the_checkpoint_analyses_read_the_stored_runs():
+    assert task_of(SMAZE) == "point-smaze"
+    collapse = analyse("collapse", SMAZE).splitlines()
+    assert collapse[0].startswith("point-smaze: behaviour goals") and len(collapse) == 2 + 10
+    moved = analyse("moved", PUSH, ["successor-her", "successor-omega"], window=40_000, until=80_000)
+    assert "0-40k" in moved and "40-80k" in moved and "successor-omega" in moved
+    # psi and where-u need the checkpoints, which are not committed: they say so per run
+    assert "no checkpoint here" in analyse("psi", SMAZE).splitlines()[2]
+
+
+def test_an_unknown_analysis_or_folder_is_refused(tmp_path, capsys):
+    with pytest.raises(ValueError, match="choose one of: " + ", ".join(ANALYSES)):
+        analyse("nonsense", SMAZE)
+    assert main(["report", str(tmp_path / "none"), "--analysis", "methods"]) == 2
+    assert "no folder" in capsys.readouterr().err
+    assert main(["report", str(SMAZE), "--analysis", "collapse", "--methods", "successor-esm"]) == 0
+    assert "successor-esm    seed9" in capsys.readouterr().out
