@@ -140,12 +140,12 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
     """Fig. 3, lite: test success of the successor Q-net against the UVFA critic, both with
     HER and desired behaviour goals, from ``data/fig3/TASK/CRITIC/seedK/``; with ``matched``,
     the runs with the same gradient bound and samples per update for both critics, from
-    ``data/fig3-matched/`` (benchmarks/fig3.py --matched)."""
+    ``data/fig3-matched/`` (python -m esm_lite reproduce fig3-matched)."""
     folder = Path(data) / ("fig3-matched" if matched else "fig3")
     present = [t for t in tasks if (folder / t).is_dir()]
     if not present:
-        raise FileNotFoundError(f"no Fig. 3 runs under {folder}; python benchmarks/fig3.py"
-                                f"{' --matched' if matched else ''} trains them (README.md)")
+        raise FileNotFoundError(f"no Fig. 3 runs under {folder}; python -m esm_lite reproduce fig3"
+                                f"{'-matched' if matched else ''} --plan gives the runs that make them")
     fig, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4), squeeze=False)
     for ax, task in zip(axes[0], present):
         curves = load_curves(folder / task)
@@ -161,11 +161,12 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
 def critics(data: str | Path = DATA, tasks=("fetch-reach", "fetch-push"), folder: str | Path | None = None):
     """The critic benchmark: test success of UVFA and of the successor critic (both readings
     of phi, and raw or unit heads where stored) with HER, per task, from
-    ``data/benchmarks/critics/TASK/VARIANT/seedK/`` (benchmarks/critics.py), or ``folder/TASK/...``."""
+    ``data/benchmarks/critics/TASK/VARIANT/seedK/`` (python -m esm_lite reproduce critics), or ``folder/TASK/...``."""
     folder = Path(folder) if folder is not None else Path(data) / "benchmarks" / "critics"
     present = [t for t in tasks if (folder / t).is_dir()]
     if not present:
-        raise FileNotFoundError(f"no critic benchmark runs under {folder}; python benchmarks/critics.py run")
+        raise FileNotFoundError(f"no critic benchmark runs under {folder}; python -m esm_lite reproduce critics "
+                                "--plan gives the runs that make them")
     fig, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4.2), squeeze=False)
     for ax, task in zip(axes[0], present):
         curves = load_curves(folder / task)
@@ -249,7 +250,7 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
                                  for r in rows]
     if not runs:
         raise FileNotFoundError(f"no runs with a {column} column under {folder}/METHOD/seed*/progress.csv; "
-                                "train them first (python benchmarks/fig2.py run) or check the path")
+                                "train them first (python -m esm_lite reproduce fig2 --plan) or check the path")
     curves = {}
     for name, seeds in runs.items():
         grid = np.linspace(max(x[0] for x, _ in seeds), min(x[-1] for x, _ in seeds), points)
@@ -438,7 +439,7 @@ def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
     """Exploration on Fetch: the share of training rollouts whose achieved goal (the block)
     moved farther than delta_g from where it started (progress.csv, goal_moved), per
     selector, each seed averaged over the last 5,000 env steps (100 rollouts at the Fetch
-    defaults), from ``data/fig2/TASK/`` (benchmarks/fig2.py run --task fetch-push)."""
+    defaults), from ``data/fig2/TASK/`` (python -m esm_lite reproduce fetch-explore)."""
     curves = curves_on_step_grid(Path(data) / "fig2" / task, "goal_moved")
     top = max(0.1, 1.15 * max(float(np.nanmax(np.nanpercentile(v, 75, axis=0))) for _, v, _ in curves.values()))
     return _method_panel(data, task, "goal_moved", "rollouts that moved the block\n(each seed: last 5,000 steps)",

@@ -126,7 +126,7 @@ def test_the_matched_fig3_reads_its_own_folder(tmp_path):
 
     for critic in ("uvfa-her_clip_uvfa=1", "successor-her_successor_batches=1"):
         write_runs(tmp_path, "fetch-push", critic, 2, [1000, 2000], figure="fig3-matched")
-    with pytest.raises(FileNotFoundError, match="fig3.py --matched"):
+    with pytest.raises(FileNotFoundError, match="reproduce fig3-matched"):
         fig3(data=tmp_path / "none", matched=True)
     fig = fig3(data=tmp_path, matched=True)
     assert "same gradient bound" in fig._suptitle.get_text()
