@@ -24,3 +24,12 @@ def interrupted_run(monkeypatch):
         monkeypatch.setattr(train_module, "evaluate", real_evaluate)
 
     return run
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """The student editions' executions are ``slow``: they run the sources' cells with the exercises
+    as stubs, so the fast run executes each notebook once (the sources) and CI runs both."""
+    for item in items:
+        if "notebooks/student/" in item.path.as_posix():
+            item.add_marker(pytest.mark.slow)

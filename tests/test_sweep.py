@@ -58,7 +58,7 @@ def test_setting_name_is_readable():
     assert setting_name(config, {"task", "steps"}) == "point-umaze_successor-her"
 
 
-@pytest.mark.parametrize("backend", ["local", "ray"])
+@pytest.mark.parametrize("backend", ["local", pytest.param("ray", marks=pytest.mark.slow)])  # ray: starting it is slow
 def test_tiny_sweep_runs_every_job_then_skips_them(tmp_path, backend):
     if backend == "ray":
         pytest.importorskip("ray")

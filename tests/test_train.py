@@ -109,6 +109,7 @@ def test_rounds_of_subprocess_environments(tmp_path):
         tiny_config(episodes_per_cycle=3, num_envs=2)
 
 
+@pytest.mark.slow  # over 20 s; CI runs it (python -m pytest -m slow)
 def test_overlapped_rollouts_are_reproducible_and_resume(tmp_path, interrupted_run):
     # 3 cycles per epoch, so that two of each epoch's cycles step while the last one's updates run
     config = tiny_config(num_envs=2, overlap=1, cycles_per_epoch=3, steps=1200)
@@ -125,6 +126,7 @@ def test_overlapped_rollouts_are_reproducible_and_resume(tmp_path, interrupted_r
     assert rows_without_wall_clock(resumed.progress_path) == rows_without_wall_clock(a.progress_path)
 
 
+@pytest.mark.slow  # over 20 s; CI runs it (python -m pytest -m slow)
 def test_push_with_the_relabelling_and_priority_options_resumes_exactly(tmp_path, interrupted_run):
     config = tiny_config("fetch-push", moved_weight=5.0, relabel_other=0.2, relabel_prob=0.6, steps=400)
     full = train(config, tmp_path / "full", progress_bar=False)
@@ -234,6 +236,7 @@ def test_run_without_its_checkpoint_is_refused_not_restarted(tmp_path):
     train(tiny_config(steps=200), tmp_path / "run", resume=True, progress_bar=False)  # nothing to continue: fine
 
 
+@pytest.mark.slow  # over 20 s; CI runs it (python -m pytest -m slow)
 def test_agent_learns_something_on_fetch_reach(tmp_path):
     """A short run must move test success above a random policy's (0 on FetchReach)."""
     run = train(TrainConfig.for_task("fetch-reach", steps=2000, seed=0, updates_per_cycle=40),
@@ -483,7 +486,7 @@ def test_act_adds_the_given_noise_draws_scaled_by_noise_eps():
         agent.act(obs, goal, np.random.default_rng(0), noise=np.zeros((4, 3)))
 
 
-@pytest.mark.parametrize("overlap", [0, 1])
+@pytest.mark.parametrize("overlap", [0, pytest.param(1, marks=pytest.mark.slow)])  # overlap 1: over 40 s, CI runs it
 def test_coloured_noise_runs_are_reproducible_and_resume(tmp_path, interrupted_run, monkeypatch, overlap):
     config = tiny_config("point-umaze", steps=1200, noise_beta=1.0, num_envs=2, overlap=overlap)
     a = train(config, tmp_path / "a", progress_bar=False)
