@@ -447,6 +447,47 @@ def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
                          window_steps=5000, ylim=(-0.005, top))
 
 
+def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
+    """Notebook 03's one figure of the stored runs: the paper's comparison (baselines on UVFA,
+    ESM on the successor critic) as test success on the desired goal (left, Fig. 2) and as
+    success at reaching the rollouts' own behaviour goals (right, Fig. 4), from data/fig2/TASK/."""
+    folder = Path(data) / "fig2" / task
+    panels = (("test_success", "Fig. 2: test success (the desired goal)"),
+              ("behavior_success", "Fig. 4: rollouts reaching their own behaviour goal"))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), sharey=True)
+    for ax, (column, title) in zip(axes, panels):
+        curves = {m: c for m, c in curves_on_step_grid(folder, column).items()
+                  if m.startswith("uvfa-") or m == "successor-esm"}
+        plot_median_band(ax, curves, "success rate")
+        ax.set_title(f"{title}\n{task}, median and 25-75th percentile of {seeds_text(curves)}", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: int = 80_000):
+    """Notebook 04's figure of exploration on push: every selector on the successor critic (the
+    critic held fixed), the share of training rollouts that moved the block more than delta_g
+    (progress.csv goal_moved, each seed averaged over its last 5,000 env steps), up to ``until``
+    env steps, the budget every one of these runs holds."""
+    grid = curves_on_step_grid(Path(data) / "fig2" / task, "goal_moved")
+    curves = {}
+    for m in ("successor-her", "successor-achieved", "successor-omega", "successor-esm"):
+        if m in grid:
+            x, v, n = grid[m]
+            window = max(1, round(5000 / (x[1] - x[0]))) if x[-1] > x[0] else 1
+            keep = x <= until
+            curves[m] = (x[keep], trailing_mean(v, window)[:, keep], n)
+    if not curves:
+        raise FileNotFoundError(f"no successor-critic runs with a goal_moved column under {Path(data) / 'fig2' / task}")
+    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    plot_median_band(ax, curves, "rollouts that moved the block")
+    ax.set_xlim(0, until)
+    ax.set_title(f"{task}, every selector on the successor critic: median and 25-75th percentile\n"
+                 f"of {seeds_text(curves)}, each seed averaged over its last 5,000 env steps", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
 def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-collapse"):
     """How much psi varies over training: the effective rank of Psi over 256 buffer
     transitions at each evaluation (progress.csv, psi_rank), for the successor-critic runs of
@@ -630,7 +671,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
-           "push-levers": push_levers, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
+           "push-levers": push_levers, "selection-lite": selection_lite, "push-exploration": push_exploration, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
 
 
 def save(fig, path: str | Path) -> Path:

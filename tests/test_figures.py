@@ -360,3 +360,32 @@ def test_successor_panel_leaves_esm_earlier_minibatch_runs_to_the_left_panel(tmp
     assert not any("successor_batches=2" in label for label in labels[1])
     assert any(label.startswith("HER (successor)") for label in labels[1])
     assert "ESM variant" not in right.get_title()  # no esm-relative runs here
+
+
+def test_selection_lite_draws_the_papers_comparison_in_two_panels(tmp_path):
+    from esm_lite.figures import selection_lite
+    fake_fig2_data(tmp_path, methods=("uvfa-her", "successor-esm", "successor-her"))
+    fig = selection_lite(data=tmp_path, task="point-medium")
+    assert len([ax for ax in fig.axes if ax.get_lines()]) == 2
+    for ax in fig.axes:
+        labels = [line.get_label() for line in ax.get_lines()]
+        assert labels == ["ESM (successor) (3 seeds)", "HER (UVFA) (3 seeds)"]  # HER on the successor critic left out
+        assert len({line.get_color() for line in ax.get_lines()}) == 2
+    assert "Fig. 2" in fig.axes[0].get_title() and "Fig. 4" in fig.axes[1].get_title()
+    assert not fig._suptitle  # no title over the panels' own
+
+
+def test_push_exploration_draws_every_selector_on_the_successor_critic_to_a_common_budget(tmp_path):
+    from esm_lite.figures import push_exploration
+    fake_fetch_runs(tmp_path, {"successor-her": 20_000, "successor-omega": 20_000, "successor-esm": 20_000,
+                               "uvfa-her": 20_000}, moved=lambda name, i: 0.5 if "omega" in name else 0.1)
+    fig = push_exploration(data=tmp_path, until=12_000)
+    (ax,) = fig.axes
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert labels == ["HER (successor) (3 seeds)", "OMEGA (successor) (3 seeds)", "ESM (successor) (3 seeds)"]
+    assert len({line.get_color() for line in ax.get_lines()}) == 3  # the registry's colour per selector
+    assert max(max(line.get_xdata()) for line in ax.get_lines()) <= 12_000 and ax.get_xlim() == (0, 12_000)
+    omega = ax.get_lines()[1]
+    assert omega.get_ydata()[-1] == pytest.approx(0.5)
+    with pytest.raises(FileNotFoundError):
+        push_exploration(data=tmp_path / "none")
