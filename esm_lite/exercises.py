@@ -21,9 +21,9 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
 | 02 | the alternating, bounded critic update | ``check_alternating_update`` | ``successor.alternating_update`` |
 | 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
-| 03 | OMEGA's low-density pick | ``check_lowest_density_achievable`` | ``goals.lowest_density_achievable`` |
-| 04 | did the block move? | ``check_goal_moved`` | ``buffer.goal_moved`` |
-| 04 | HER's future step | ``check_future_steps`` | ``EpisodeBuffer.future_steps`` |
+| 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
+| 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
+| 04 | the minibatch share of moved episodes | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
 """
 from __future__ import annotations
 
@@ -263,6 +263,7 @@ def check_alternating_update(update_fn, obs_dim: int = 10, goal_dim: int = 3, ac
 
 # ----- notebook 03 ----------------------------------------------------------------
 
+@falls_back_to(eq6_goals)
 def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int = 1) -> None:
     """``solution(agent, phi_states, psi_U, candidates, k_g)`` returns Eq. (6)'s scores (n_g,) and
     the indices of the k_g highest, best first, on states and candidates from ``buffer``."""
@@ -276,7 +277,7 @@ def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int
         candidates = buffer.sample_achieved_goals(n_g, rng)
         want, want_chosen = eq6_goals(agent, phi_states, psi_U, candidates, kg)
         with _without("esm_lite.goals.eq6_scores", "esm_lite.goals.successor_matching", "esm_lite.exercises.eq6_goals",
-                      "esm_lite.matching.goal_scores"):
+                      "esm_lite.matching.goal_scores", "esm_lite.matching.select_goals"):
             scores, chosen = solution(agent, phi_states, psi_U, candidates, kg)
         _same(scores, want, f"Eq. (6) scores of {n_g} candidates: sum over i in U of psi_i . phi(s_i, g_j), "
                             "phi on normalised inputs", atol=1e-4)
@@ -284,70 +285,124 @@ def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int
             f"goals {np.asarray(chosen).tolist()}, expected {want_chosen.tolist()}: the k_g HIGHEST scores, best first"
 
 
-def check_lowest_density_achievable(pick, extra_cases=()) -> None:
-    """``pick(log_density, q, cutoff)``: the lowest-density candidate with q >= cutoff, else the highest-q one.
-    ``extra_cases``: more (log_density, q, cutoff) triples, e.g. the notebook's own snapshot."""
-    rng = np.random.default_rng(2)
-    cases = list(extra_cases)
-    cases += [(rng.normal(size=30), rng.random(30), c) for c in (0.0, 0.5, 0.99, 1.5)]
-    q, log_density = rng.random(30), rng.normal(size=30)
-    log_density[np.argsort(q)[-3]] = log_density.min() - 1.0  # the rarest candidate sits exactly at the cutoff:
-    cases.append((log_density, q, float(np.sort(q)[-3])))      # q >= cutoff keeps it
-    for log_density, q_values, cutoff in cases:
-        want = goals.lowest_density_achievable(log_density, q_values, cutoff)
-        with _without("esm_lite.goals.lowest_density_achievable"):
-            yours = pick(log_density, q_values, cutoff)
-        assert yours == want, (f"at cutoff {cutoff:.3f} you picked {yours}, expected {want}: the LOWEST density among "
-                               "q >= cutoff; when none clears it, the highest q")
+def omega_pick(agent, start_obs, candidates, log_density, cutoff: float):
+    """Notebook 03's exercise 2, the package's way: Q(s_0, g, pi(s_0, g)) of every candidate
+    from the start state (``DDPG.q_value``) and OMEGA's pick among them
+    (``goals.lowest_density_achievable``)."""
+    q = agent.q_value(np.repeat(np.asarray(start_obs)[None], len(candidates), axis=0), candidates)
+    return q, goals.lowest_density_achievable(log_density, q, cutoff)
+
+
+@falls_back_to(omega_pick)
+def check_omega_pick(solution, agent, buffer, seed: int = 3) -> None:
+    """``solution(agent, start_obs, candidates, log_density, cutoff)`` returns the candidates' Q
+    from the start state under the agent's own policy, (n_g,), and OMEGA's pick: the lowest-density
+    candidate whose Q clears the cutoff, else the highest-Q one; on start states and achieved goals
+    of ``buffer``, with cutoffs that keep some, none, or one candidate exactly at the cutoff."""
+    rng = np.random.default_rng(seed)
+    for case in range(5):
+        start_obs = buffer.obs[int(rng.integers(len(buffer))), 0]
+        candidates = buffer.sample_achieved_goals(30, rng)
+        log_density = rng.normal(size=30)
+        q = agent.q_value(np.repeat(start_obs[None], 30, axis=0), candidates)
+        if case == 3:  # the rarest candidate sits exactly at the cutoff: q >= cutoff keeps it
+            cutoff = float(np.sort(q)[-3])
+            log_density[np.argsort(q)[-3]] = log_density.min() - 1.0
+        else:
+            cutoff = float(np.quantile(q, (0.3, 0.6, 0.9, None, 0.0)[case])) if case != 4 else float(q.max()) + 1.0
+        want_q, want = omega_pick(agent, start_obs, candidates, log_density, cutoff)
+        with torch.no_grad(), _without("esm_lite.agent.DDPG.q_value", "esm_lite.goals.lowest_density_achievable",
+                                       "esm_lite.goals.OMEGASelector.inspect", "esm_lite.exercises.omega_pick"):
+            yours_q, yours = solution(agent, start_obs.copy(), candidates.copy(), log_density.copy(), cutoff)
+        _same(torch.as_tensor(yours_q).detach().cpu().numpy(), want_q,
+              "Q of the candidates from the start state: the online critic at (s_0, g, pi(s_0, g)), the actor's "
+              "action, both networks on normalised inputs", atol=1e-5)
+        assert int(yours) == int(want), (f"at cutoff {cutoff:.4f} you picked {int(yours)}, expected {int(want)}: the "
+                                         "LOWEST density among the candidates with Q >= cutoff; when none clears it, "
+                                         "the highest Q")
 
 
 # ----- notebook 04 ----------------------------------------------------------------
 
-def check_goal_moved(moved) -> None:
-    """``moved(ag, length, threshold)`` (E, T + 1, d), (E,) -> (E,) bool: the achieved goal left
-    its start by more than ``threshold`` at some step up to the episode's length."""
-    rng = np.random.default_rng(5)
-    E, T, d = 13, 12, 3
-    ag = np.repeat(rng.uniform(1.0, 1.5, (E, 1, d)), T + 1, axis=1)
-    length = np.array([12, 12, 12, 12, 6, 6, 12, 3, 12, 12, 12, 12, 12])
-    ag[9, 1:] += np.arange(1, T + 1)[:, None] * [0.01, 0.0, 0.0]  # a slow drift, 0.01 a step: moved by step 7
-    ag[10, 3:] += [0.05, 0.05, 0.0]              # diagonal: 0.071 in all, no coordinate over 0.0625: moved
-    ag[11, 3:] += [0.03, 0.03, 0.03]             # 0.052 in all (0.09 summed over coordinates): not moved
-    ag[12, 3:] += [0.0, 0.0, 0.1]                # straight up: moved
-    ag[1, 5] += [0.2, 0.0, 0.0]                  # moved away and came back: moved
-    ag[2, 8:] += [0.0, 0.08, 0.0]                # moved and stayed
-    ag[3] = 1.0
-    ag[3, 4:, 2] += 0.0625                       # exactly the threshold (exact in binary): not farther than it
-    ag[4, 7:] += [0.3, 0.0, 0.0]                 # past its length (padding): not moved
-    ag[5, 6] += [0.0, 0.07, 0.0]                 # at its last step: moved
-    ag[6, 1:] += rng.normal(scale=0.001, size=(T, d))  # jitter: not moved
-    ag[7, 4:] = 0.0                              # zero padding past a short episode: not read
-    for threshold in (0.0625,):
-        want = replay.goal_moved(ag, length, threshold)
-        with _without("esm_lite.buffer.goal_moved", "esm_lite.buffer.EpisodeBuffer.goal_moved"):
-            yours = np.asarray(moved(ag.copy(), length.copy(), threshold))
-        assert yours.shape == want.shape, f"one answer per episode: shape {yours.shape}, expected {want.shape}"
-        wrong = np.flatnonzero(yours.astype(bool) != want)
-        assert not wrong.size, (f"episodes {wrong.tolist()} differ (expected {want.astype(int).tolist()}): moved means "
-                                "farther than the threshold (straight-line distance) from step 0 at ANY step 1 .. length, "
-                                "and nothing past it")
+def her_relabel(ag, length, ep, t, rng, threshold: float):
+    """Notebook 04's exercise 1, the package's way: HER ``future`` goals of the transitions
+    (ep, t) (``EpisodeBuffer.future_steps``: ag[ep, j], j uniform in t+1 .. length) and their 0/1
+    rewards on the next achieved goal, 1[|ag[ep, t+1] - goal| <= threshold]."""
+    ag, length = np.asarray(ag), np.asarray(length)
+    b = replay.EpisodeBuffer(len(ag), ag.shape[1] - 1, 1, ag.shape[-1], 1)
+    b.length[:] = length
+    j = b.future_steps(np.asarray(ep), np.asarray(t), rng)
+    goal = ag[ep, j]
+    reward = (np.linalg.norm(ag[ep, np.asarray(t) + 1] - goal, axis=-1) <= threshold).astype(np.float32)
+    return goal, reward
 
 
-def check_future_steps(future, draws: int = 4000) -> None:
-    """``future(t, length, rng)`` (B,), (B,) -> (B,) ints: HER's future step, uniform in [t + 1, length]."""
-    rng = np.random.default_rng(6)
-    t = np.array([0, 3, 9, 4, 0])
-    length = np.array([5, 6, 10, 5, 1])
-    with _without("esm_lite.buffer.EpisodeBuffer.future_steps"):
-        j = np.stack([np.asarray(future(t, length, rng)) for _ in range(draws)])  # (draws, B)
-    assert j.shape == (draws, len(t)), f"one future step per transition: shape {j.shape[1:]}, expected ({len(t)},)"
-    assert np.issubdtype(j.dtype, np.integer), f"steps are integers, got {j.dtype}"
-    low, high = t + 1, length
-    outside = (j < low) | (j > high)
-    assert not outside.any(), ("a future step lies outside [t + 1, length]: t itself is not in the future, "
-                               "and the achieved goal after the last action, ag[length], is")
-    for b in range(len(t)):
-        counts = np.bincount(j[:, b] - low[b], minlength=high[b] - low[b] + 1)
+@falls_back_to(her_relabel)
+def check_her_relabel(relabel, draws: int = 3000) -> None:
+    """``relabel(ag, length, ep, t, rng, threshold)`` returns HER's future goals (B, d) and their
+    rewards (B,): each goal the achieved goal of a step uniform in t+1 .. length of the same
+    episode, rewarded 1 when the next achieved goal lies within the threshold of it."""
+    E, T, step = 4, 8, 0.0625  # achieved goals (episode, step * 0.0625, 0): each goal names its step exactly
+    ag = np.zeros((E, T + 1, 3))
+    ag[:, :, 0] = np.arange(E)[:, None]
+    ag[:, :, 1] = np.arange(T + 1)[None] * step
+    length = np.array([8, 5, 1, 8])
+    ep, t = np.array([0, 0, 1, 2, 3, 3, 0]), np.array([0, 5, 2, 0, 7, 3, 7])
+    rng = np.random.default_rng(7)
+    steps, rewards = [], []
+    with _without("esm_lite.buffer.EpisodeBuffer.future_steps", "esm_lite.buffer.EpisodeBuffer.sample",
+                  "esm_lite.exercises.her_relabel"):
+        for _ in range(draws):
+            out = relabel(ag.copy(), length.copy(), ep.copy(), t.copy(), rng, step)
+            assert isinstance(out, tuple) and len(out) == 2, "return two arrays: the relabelled goals and their rewards"
+            goal, reward = np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=float)
+            assert goal.shape == (len(ep), 3) and reward.shape == (len(ep),), \
+                f"one goal (goal_dim = 3) and one reward per transition: shapes {goal.shape}, {reward.shape}"
+            assert np.array_equal(goal[:, 0], ep), "a relabelled goal is an achieved goal of the transition's OWN episode"
+            steps.append(np.rint(goal[:, 1] / step).astype(int))
+            rewards.append(reward)
+    j, r = np.stack(steps), np.stack(rewards)
+    assert ((j >= t + 1) & (j <= length[ep])).all(), \
+        "a future goal is ag[j] with j in t+1 .. length: never ag[t] itself, and ag[length] (after the last action) is one"
+    want = (np.abs(j - (t + 1)) * step <= step).astype(float)  # the next achieved goal is ag[t + 1]
+    assert np.array_equal(r, want), ("rewards differ: r = 1 when |ag[t+1] - goal| <= threshold (the NEXT state's "
+                                     "achieved goal, and a goal exactly at the threshold counts), else 0")
+    for b in range(len(ep)):
+        counts = np.bincount(j[:, b] - t[b] - 1, minlength=length[ep[b]] - t[b])
         expected = draws / len(counts)
         assert counts.min() > 0.8 * expected and counts.max() < 1.2 * expected, \
-            f"transition t={t[b]}, length {length[b]}: steps {low[b]}..{high[b]} drawn {counts.tolist()} times, not uniformly"
+            f"transition t={t[b]} of an episode of length {length[ep[b]]}: its future steps are not drawn uniformly"
+
+
+def moved_probabilities(length, moved, moved_weight: float) -> np.ndarray:
+    """Notebook 04's exercise 2, the package's way: the probability that a minibatch transition
+    comes from each episode when the episodes that moved the block weigh ``moved_weight``
+    (``EpisodeBuffer.sample_transitions`` with the episode weights of ``EpisodeBuffer.sample``)."""
+    mass = _episode_mass(length, moved, moved_weight)
+    return mass / mass.sum()
+
+
+def _episode_mass(length, moved, moved_weight: float) -> np.ndarray:
+    """Each episode's transitions times their weight, as ``EpisodeBuffer.sample`` weighs them."""
+    return np.asarray(length, dtype=float) * np.where(np.asarray(moved, bool), moved_weight, 1.0)
+
+
+@falls_back_to(moved_probabilities)
+def check_moved_probabilities(probabilities) -> None:
+    """``probabilities(length, moved, moved_weight)`` (E,), (E,), float -> (E,): the chance that a
+    minibatch transition comes from each episode, every transition of a moved episode weighing
+    ``moved_weight`` and every other transition 1."""
+    cases = [(np.array([50, 50, 50, 50]), np.array([True, False, False, False]), 10.0),
+             (np.array([50, 3, 20, 50, 1]), np.array([False, True, False, True, False]), 4.0),
+             (np.array([7, 30, 2]), np.array([False, False, False]), 10.0),
+             (np.array([7, 30, 2]), np.array([True, True, False]), 1.0),
+             (np.array([10, 40, 5, 25]), np.array([True, False, True, False]), 0.5)]
+    for length, moved, w in cases:
+        want = moved_probabilities(length, moved, w)
+        with _without("esm_lite.buffer.EpisodeBuffer.sample_transitions", "esm_lite.exercises._episode_mass"):
+            yours = np.asarray(probabilities(length.copy(), moved.copy(), w), dtype=float)
+        assert yours.shape == want.shape, f"one probability per episode: shape {yours.shape}, expected {want.shape}"
+        assert np.isclose(yours.sum(), 1.0), f"the probabilities sum to {yours.sum():.3f}, not 1"
+        _same(yours, want, f"lengths {length.tolist()}, moved {moved.astype(int).tolist()}, moved_weight {w}: a minibatch "
+                           "draws TRANSITIONS, so a long episode is drawn more often than a short one, and each transition "
+                           "of a moved episode weighs moved_weight")

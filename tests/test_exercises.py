@@ -246,6 +246,7 @@ def test_eq6_goals_check(maze_agent_and_buffer):
     exercises.check_eq6_goals(solution("03", "my_eq6_goals"), agent, buffer)
     with pytest.raises(AssertionError, match="switches off"):  # handing back the package's answer is no answer
         exercises.check_eq6_goals(exercises.eq6_goals, agent, buffer)
+    assert exercises.check_eq6_goals.fallback is exercises.eq6_goals
 
     def lowest_first(agent, phi_states, psi_U, candidates, k_g):
         scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
@@ -262,30 +263,65 @@ def test_eq6_goals_check(maze_agent_and_buffer):
         scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
         return scores, np.argsort(-scores, kind="stable")[: k_g - 1]
 
-    for wrong in (lowest_first, raw_inputs, one_short):
+    def mean_over_first_state(agent, phi_states, psi_U, candidates, k_g):  # phi of the first member of U only
+        scores = len(psi_U) * goals.eq6_scores(agent, phi_states[:1], psi_U.mean(0, keepdims=True), candidates)
+        return scores, np.argsort(-scores, kind="stable")[:k_g]
+
+    for wrong in (lowest_first, raw_inputs, one_short, mean_over_first_state):
         fails(exercises.check_eq6_goals, wrong, agent, buffer)
 
 
-def test_lowest_density_check():
-    exercises.check_lowest_density_achievable(solution("03", "my_lowest_density_achievable"))
+@pytest.fixture(scope="module")
+def uvfa_maze_agent(maze_agent_and_buffer):
+    _, buffer = maze_agent_and_buffer
+    config = TrainConfig.for_task("point-smaze", critic="uvfa", goals="omega", hidden=16, layers=1)
+    env = get_task("point-smaze").make_env()
+    agent = make_agent(config, env)
+    env.close()
+    agent.obs_norm.update(buffer.obs[: len(buffer)].reshape(-1, buffer.obs.shape[-1]))
+    agent.goal_norm.update(np.random.default_rng(1).normal(size=(100, 2)) * 3)
+    with torch.no_grad():  # the target nets moved away from the online ones (so that using one for the other shows)
+        generator = torch.Generator().manual_seed(4)
+        for net in (agent.critic_target, agent.actor_target):
+            for p in net.parameters():
+                p.add_(0.3 * torch.randn(p.shape, generator=generator))
+    return agent
 
-    def highest_density(log_density, q, cutoff):
-        viable = q >= cutoff
-        return int(np.argmax(q)) if not viable.any() else int(np.argmax(np.where(viable, log_density, -np.inf)))
 
-    def strict_cutoff(log_density, q, cutoff):  # q > cutoff: drops a candidate exactly at the cutoff
-        viable = q > cutoff
-        return int(np.argmax(q)) if not viable.any() else int(np.argmin(np.where(viable, log_density, np.inf)))
+def omega_variant(action="actor", normalised=True, target=False, rule="lowest"):
+    def pick(agent, start_obs, candidates, log_density, cutoff):
+        obs = np.repeat(start_obs[None], len(candidates), axis=0)
+        with torch.no_grad():
+            o, g = agent.inputs(obs, candidates) if normalised else (agent.tensor(obs), agent.tensor(candidates))
+            actor, critic = (agent.actor_target, agent.critic_target) if target else (agent.actor, agent.critic)
+            a = actor(o, g) if action == "actor" else torch.zeros(len(candidates), agent.act_dim)
+            q = critic(o, g, a, o).numpy()
+        viable = q > cutoff if rule == "strict" else q >= cutoff
+        if rule == "ignores cutoff":
+            return q, int(np.argmin(log_density))
+        if not viable.any():
+            return q, int(np.argmin(log_density)) if rule == "wrong fallback" else int(np.argmax(q))
+        masked = np.where(viable, log_density, -np.inf if rule == "highest" else np.inf)
+        return q, int(np.argmax(masked) if rule == "highest" else np.argmin(masked))
+    return pick
 
-    def ignores_cutoff(log_density, q, cutoff):
-        return int(np.argmin(log_density))
 
-    def wrong_fallback(log_density, q, cutoff):
-        viable = q >= cutoff
-        return int(np.argmin(log_density)) if not viable.any() else int(np.argmin(np.where(viable, log_density, np.inf)))
-
-    for wrong in (highest_density, strict_cutoff, ignores_cutoff, wrong_fallback):
-        fails(exercises.check_lowest_density_achievable, wrong)
+def test_omega_pick_check(maze_agent_and_buffer, uvfa_maze_agent):
+    successor_agent, buffer = maze_agent_and_buffer
+    for agent in (uvfa_maze_agent, successor_agent):
+        exercises.check_omega_pick(solution("03", "my_omega_pick"), agent, buffer)
+        exercises.check_omega_pick(omega_variant(), agent, buffer)
+    with pytest.raises(AssertionError, match="switches off"):
+        exercises.check_omega_pick(exercises.omega_pick, uvfa_maze_agent, buffer)
+    with pytest.raises(AssertionError, match="switches off"):
+        exercises.check_omega_pick(lambda agent, s0, c, ld, cut: (omega_variant()(agent, s0, c, ld, cut)[0],
+                                                                  goals.lowest_density_achievable(ld, omega_variant()(
+                                                                      agent, s0, c, ld, cut)[0], cut)),
+                                   uvfa_maze_agent, buffer)
+    for wrong in (omega_variant(action="zero"), omega_variant(normalised=False), omega_variant(target=True),
+                  omega_variant(rule="strict"), omega_variant(rule="highest"), omega_variant(rule="ignores cutoff"),
+                  omega_variant(rule="wrong fallback")):
+        fails(exercises.check_omega_pick, wrong, uvfa_maze_agent, buffer)
 
 
 @pytest.mark.parametrize("check, reference", [
@@ -294,8 +330,7 @@ def test_lowest_density_check():
     (exercises.check_first_reach_scores, lambda *a: exercises.tabular.first_reach_scores(*a)),
     (exercises.check_bootstrap_target, lambda agent, batch, phi_state: agent.td_target(batch)),
     (exercises.check_alternating_update, lambda agent, b1, b2: (agent.block_step("psi", b1), agent.block_step("phi", b2))),
-    (exercises.check_lowest_density_achievable, lambda *a: goals.lowest_density_achievable(*a)),
-], ids=["td", "select", "first-reach", "target", "alternating", "pick"])
+], ids=["td", "select", "first-reach", "target", "alternating"])
 def test_a_stub_that_calls_the_package_is_refused(check, reference):
     with pytest.raises(AssertionError, match="switches off"):
         check(reference)
@@ -314,51 +349,41 @@ def test_select_diverse_check_catches_members_picked_again():
 
 # ----- notebook 04 -----------------------------------------------------------------
 
-def test_goal_moved_check():
-    exercises.check_goal_moved(solution("04", "my_goal_moved"))
-
-    def whole_padding(ag, length, threshold):  # reads the padding past each episode's length
-        return (np.linalg.norm(ag - ag[:, :1], axis=-1) > threshold).any(axis=1)
-
-    def last_step_only(ag, length, threshold):  # a block that moved and came back counts as not moved
-        return np.linalg.norm(ag[np.arange(len(ag)), length] - ag[:, 0], axis=-1) > threshold
-
-    def at_least(ag, length, threshold):  # >= instead of >
-        inside = np.arange(ag.shape[1])[None] <= length[:, None]
-        return ((np.linalg.norm(ag - ag[:, :1], axis=-1) >= threshold) & inside).any(axis=1)
-
-    def one_short(ag, length, threshold):  # misses the last step of each episode
-        inside = np.arange(ag.shape[1])[None] < length[:, None]
-        return ((np.linalg.norm(ag - ag[:, :1], axis=-1) > threshold) & inside).any(axis=1)
-
-    def step_to_step(ag, length, threshold):  # each step against the one before, not against step 0
-        inside = np.arange(1, ag.shape[1])[None] <= length[:, None]
-        return ((np.linalg.norm(np.diff(ag, axis=1), axis=-1) > threshold) & inside).any(axis=1)
-
-    def per_coordinate(ag, length, threshold):  # any coordinate over the threshold, not the distance
-        inside = np.arange(ag.shape[1])[None] <= length[:, None]
-        return (((np.abs(ag - ag[:, :1]) > threshold).any(axis=-1)) & inside).any(axis=1)
-
-    def l1(ag, length, threshold):
-        inside = np.arange(ag.shape[1])[None] <= length[:, None]
-        return ((np.abs(ag - ag[:, :1]).sum(axis=-1) > threshold) & inside).any(axis=1)
-
-    def xy_only(ag, length, threshold):
-        inside = np.arange(ag.shape[1])[None] <= length[:, None]
-        return ((np.linalg.norm((ag - ag[:, :1])[..., :2], axis=-1) > threshold) & inside).any(axis=1)
-
-    for wrong in (whole_padding, last_step_only, at_least, one_short, step_to_step, per_coordinate, l1, xy_only):
-        fails(exercises.check_goal_moved, wrong)
-    fails(exercises.check_goal_moved, lambda ag, length, threshold: exercises.replay.goal_moved(ag, length, threshold))
+def relabel_variant(low=1, high=0, reward_at=1, strict=False, other_episode=False):
+    """HER future relabelling with a mistake: steps from t + low to length + high, rewards on
+    ag[t + reward_at], < for <=, or a goal from another episode."""
+    def relabel(ag, length, ep, t, rng, threshold):
+        lo, hi = t + low, length[ep] + high
+        j = lo + np.floor(rng.random(len(t)) * (hi - lo + 1)).astype(int)
+        goal_ep = (ep + 1) % len(ag) if other_episode else ep
+        goal = ag[goal_ep, j]
+        d = np.linalg.norm(ag[ep, t + reward_at] - goal, axis=-1)
+        return goal, (d < threshold if strict else d <= threshold).astype(np.float32)
+    return relabel
 
 
-def test_future_steps_check():
-    exercises.check_future_steps(solution("04", "my_future_steps"))
-    for wrong in (lambda t, L, rng: t + np.floor(rng.random(len(t)) * (L - t + 1)).astype(int),   # may return t itself
-                  lambda t, L, rng: t + 1 + np.floor(rng.random(len(t)) * (L - t - 1)).astype(int),  # never the last step
-                  lambda t, L, rng: np.asarray(L),                                                   # "final", not "future"
-                  lambda t, L, rng: t + 1 + np.floor(rng.random(len(t)) ** 2 * (L - t)).astype(int)):  # not uniform
-        fails(exercises.check_future_steps, wrong)
+def test_her_relabel_check():
+    exercises.check_her_relabel(solution("04", "my_her_relabel"))
+    exercises.check_her_relabel(relabel_variant())
+    assert exercises.check_her_relabel.fallback is exercises.her_relabel
+    for wrong in (relabel_variant(low=0), relabel_variant(high=-1), relabel_variant(reward_at=0),
+                  relabel_variant(strict=True), relabel_variant(other_episode=True),
+                  lambda ag, length, ep, t, rng, thr: (ag[ep, length[ep]], np.ones(len(ep))),  # "final", not "future"
+                  lambda ag, length, ep, t, rng, thr: relabel_variant()(ag, length, ep, t, rng, thr)[0],
+                  exercises.her_relabel):                                   # the package's own answer, handed back
+        fails(exercises.check_her_relabel, wrong)
+
+
+def test_moved_probabilities_check():
+    exercises.check_moved_probabilities(solution("04", "my_moved_probabilities"))
+    mass = lambda length, moved, w: length * np.where(moved, w, 1.0)  # noqa: E731
+    for wrong in (lambda length, moved, w: np.where(moved, w, 1.0) / np.where(moved, w, 1.0).sum(),  # per episode
+                  lambda length, moved, w: mass(length, moved, w),                                    # not normalised
+                  lambda length, moved, w: (m := length * np.where(moved, 1.0, w)) / m.sum(),         # weights swapped
+                  lambda length, moved, w: (m := length * (1.0 + w * moved)) / m.sum(),               # added, not times
+                  lambda length, moved, w: (m := length * np.where(moved, w, 0.0)) / max(m.sum(), 1), # moved only
+                  exercises.moved_probabilities):
+        fails(exercises.check_moved_probabilities, wrong)
 
 
 # ----- the student edition's stubs ---------------------------------------------------
@@ -366,8 +391,8 @@ def test_future_steps_check():
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
                                             ("01", "my_first_reach_scores"),
                                             ("02", "my_bootstrap_target"), ("02", "my_alternating_update"),
-                                            ("03", "my_eq6_goals"), ("03", "my_lowest_density_achievable"),
-                                            ("04", "my_goal_moved"), ("04", "my_future_steps")])
+                                            ("03", "my_eq6_goals"), ("03", "my_omega_pick"),
+                                            ("04", "my_her_relabel"), ("04", "my_moved_probabilities")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
     fn = stub(notebook, name)
     assert editions.BEGIN not in inspect_source(notebook, name, student=True)
