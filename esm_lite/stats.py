@@ -113,7 +113,9 @@ def group_runs(folders, until: int | None = None, pool: bool = False) -> dict[st
         summary["folder"] = str(Path(run_dir).parent)
         if summary["seed"] is None:  # runs written by other code (benchmarks/reference.py) keep it in their settings
             summary["seed"] = settings.get("seed")
-        label = f"{settings.get('task')}: " * several_tasks + _label(Path(run_dir), folder, settings)
+        label = _label(Path(run_dir), folder, settings)
+        if several_tasks and not label.startswith(f"{settings.get('task')}/"):
+            label = f"{settings.get('task')}: {label}"
         if pool:
             key = tuple(sorted((k, str(v)) for k, v in settings.items() if k not in POOL_IGNORES))
             label = names.setdefault(key, label)
