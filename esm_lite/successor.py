@@ -64,11 +64,12 @@ CURVE_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", 
 """Distinct colours for the curves of one panel, in the order ``plot_runs`` is given them."""
 
 
-def plot_runs(ax, curves: dict, labels: dict, ylabel: str, colors=None, log: bool = False) -> None:
+def plot_runs(ax, curves: dict, labels: dict, ylabel: str, colors=None, log: bool = False, ylim=None) -> None:
     """Median and 25th-75th percentile band over seeds of the runs ``labels`` names, in its order:
     ``curves`` as ``figures.load_curves`` gives them ({variant: (steps, values, n_seeds)}),
     ``labels`` {variant: plain label}, ``colors`` {variant: colour} (default CURVE_COLORS in turn);
-    the legend gives each label and its number of seeds."""
+    the legend gives each label and its number of seeds; ``ylim`` fixes the y range (e.g. (0, 1)
+    for success rates, so that panels side by side share it)."""
     missing = [name for name in labels if name not in curves]
     if missing:
         raise KeyError(f"no runs named {missing}; there are {sorted(curves)}")
@@ -80,6 +81,8 @@ def plot_runs(ax, curves: dict, labels: dict, ylabel: str, colors=None, log: boo
         ax.fill_between(steps, lo, hi, color=color, alpha=0.2)
     if log:
         ax.set_yscale("log")
+    if ylim is not None:
+        ax.set_ylim(*ylim)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
     ax.set_xlim(left=0)
