@@ -8,7 +8,6 @@
     python benchmarks/foundation.py throughput   # training env steps/s against env and update costs: --num-envs 1, 2, 2 with --overlap 1
     python benchmarks/foundation.py race         # fetch-reach: wall-clock to 0.9, esm_lite beside SB3 TD3+HER
     python benchmarks/foundation.py costs        # seconds per 1,000 env steps of training, per task and critic
-    python benchmarks/foundation.py where-test RUN [RUN ...]   # a maze run's test episodes: where they end, how hard it pushes
 
 reach, umaze and push are sweep declarations (``esm_lite.sweep.Sweep``): each prints the
 ``python -m esm_lite sweep`` command it equals, runs what is not finished into
@@ -175,39 +174,9 @@ def race(seeds=(0, 1, 2), num_envs=(1, 2)) -> None:
               + (f"   median {np.median(hit):.1f} s ({len(hit)}/{len(times)} seeds)" if hit else ""))
 
 
-def where_test(run_dirs) -> None:
-    """Per maze run with a checkpoint: its last checkpoint's deterministic test episodes (the resets of
-    progress.csv's test success): how many reach the goal, the cell each ends in with its distance in cells
-    from the start, and the mean size of the actions (|a| / max action; 1 is pushing flat out). A policy
-    that sits at the start with small actions and one that pushes flat out into a wall both score 0.0 in
-    progress.csv; this tells them apart."""
-    from esm_lite.successor import load_run_counters
-    from esm_lite.train import TEST_STREAM, EnvPool, reset_seed, rollout
-
-    for run_dir in run_dirs:
-        config, agent, _, counters = load_run_counters(run_dir)
-        task = get_task(config.task)
-        distance = task.steps_from_start()
-        pool = EnvPool(task, config.n_test_episodes)
-        try:
-            seeds = [reset_seed(config.seed, TEST_STREAM, i) for i in range(pool.size)]
-            ep = rollout(pool, task, agent, seeds, lambda desired, first_obs: desired)
-        finally:
-            pool.close()
-        rows = np.arange(pool.size)
-        cells = task.maze_cells(ep["ag"][rows, ep["length"]])
-        size = [np.abs(ep["actions"][i, :ep["length"][i]]).mean() / agent.max_action for i in rows]
-        ends = " ".join(f"({i},{j}):{distance[i, j]}" for i, j in cells.tolist())
-        goal = distance[tuple(task.maze_cells(task.cell_xy("g"))[0])]
-        print(f"{run_dir}  ({counters['env_steps']:,} env steps)  test success {ep['success'].mean():.1f}  "
-              f"mean |a| {np.mean(size):.2f}\n    end cell (row,col):cells from the start (the goal is {goal})  {ends}")
-
-
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("which", choices=["reach", "umaze", "push", "push-large", "throughput", "race", "costs",
-                                              "where-test"])
-    parser.add_argument("runs", nargs="*", help="where-test: run folders (with their checkpoint.pt)")
+    parser.add_argument("which", choices=["reach", "umaze", "push", "push-large", "throughput", "race", "costs"])
     parser.add_argument("--task", default="fetch-push", help="task of the throughput benchmark")
     parser.add_argument("--critic", default="uvfa", choices=("uvfa", "successor"), help="critic of reach, umaze and push")
     parser.add_argument("--workers", type=int, default=None, help="parallel runs (default: the number of cores)")
@@ -220,10 +189,6 @@ if __name__ == "__main__":
         race(num_envs=args.num_envs)
     elif args.which == "costs":
         costs()
-    elif args.which == "where-test":
-        if not args.runs:
-            parser.error("where-test needs run folders, e.g. data/benchmarks/point-smaze/uvfa-her_n_step=16/seed0")
-        where_test(args.runs)
     else:
         sweep = sweeps(args.critic)[args.which]
         print(f"the same as: {sweep.command()}")

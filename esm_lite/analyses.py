@@ -6,6 +6,7 @@
     python -m esm_lite report data/fig2/point-smaze --analysis where-u    # where Alg. 2's pieces lie (checkpoints)
     python -m esm_lite report data/fig2/point-smaze --analysis greedy     # does a push straight at the goal solve the maze
     python -m esm_lite report data/fig2/fetch-push --analysis moved --methods successor-her successor-omega
+    python -m esm_lite report RUN --analysis where-test                  # where a maze run's test episodes end (checkpoint)
 
 Each takes a folder of ``METHOD/seedK/`` run folders (the runs of one task: Fig. 2's
 ``data/fig2/TASK/``), and ``methods``, the METHOD folders to read (each analysis has its default).
@@ -213,7 +214,46 @@ def greedy(folder: str | Path | None = None, tasks=None, episodes: int = 10) -> 
     return "\n".join(lines)
 
 
-ANALYSES = {"methods": method_table, "moved": moved, "collapse": collapse, "psi": psi, "where-u": where_u, "greedy": greedy}
+def where_test(folder: str | Path, methods=None) -> str:
+    """Per maze run with a checkpoint (``folder`` itself, or each METHOD/seedK under it): its last
+    checkpoint's deterministic test episodes (the resets of progress.csv's test success): how many
+    reach the goal, the cell each ends in with its distance in cells from the start, and the mean size
+    of the actions (|a| / max action; 1 is pushing flat out). A policy that sits at the start with small
+    actions and one that pushes flat out into a wall both score 0.0 in progress.csv; this tells them apart."""
+    from .successor import load_run_counters
+    from .tasks import get_task
+    from .train import TEST_STREAM, EnvPool, reset_seed, rollout
+
+    folder = Path(folder)
+    runs = [folder] if (folder / "config.json").exists() else sorted(
+        p.parent for m in (methods or [d.name for d in sorted(folder.iterdir()) if d.is_dir()])
+        for p in (folder / m).glob("seed*/config.json"))
+    lines = []
+    for run_dir in runs:
+        if not (run_dir / "checkpoint.pt").exists():
+            lines.append(f"{run_dir}  (no checkpoint here: checkpoints are not committed)")
+            continue
+        config, agent, _, counters = load_run_counters(run_dir)
+        task = get_task(config.task)
+        distance = task.steps_from_start()
+        pool = EnvPool(task, config.n_test_episodes)
+        try:
+            seeds = [reset_seed(config.seed, TEST_STREAM, i) for i in range(pool.size)]
+            ep = rollout(pool, task, agent, seeds, lambda desired, first_obs: desired)
+        finally:
+            pool.close()
+        rows = np.arange(pool.size)
+        cells = task.maze_cells(ep["ag"][rows, ep["length"]])
+        size = [np.abs(ep["actions"][i, :ep["length"][i]]).mean() / agent.max_action for i in rows]
+        ends = " ".join(f"({i},{j}):{distance[i, j]}" for i, j in cells.tolist())
+        goal = distance[tuple(task.maze_cells(task.cell_xy("g"))[0])]
+        lines.append(f"{run_dir}  ({counters['env_steps']:,} env steps)  test success {ep['success'].mean():.1f}  "
+                     f"mean |a| {np.mean(size):.2f}\n    end cell (row,col):cells from the start (the goal is {goal})  {ends}")
+    return "\n".join(lines)
+
+
+ANALYSES = {"methods": method_table, "moved": moved, "collapse": collapse, "psi": psi, "where-u": where_u, "greedy": greedy,
+            "where-test": where_test}
 """``python -m esm_lite report FOLDER --analysis NAME``: name -> function(folder, methods=..., ...)."""
 
 

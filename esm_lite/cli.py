@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--pool", action="store_true", help="with --interval: one row for the runs of equal settings "
                      "(but seed and budget) across the folders")
     rep.add_argument("--analysis", default=None, help="instead, an analysis of the METHOD/seedK runs in the folder "
-                     "(esm_lite.analyses): methods, moved, collapse, psi, where-u, greedy")
+                     "(esm_lite.analyses): methods, moved, collapse, psi, where-u, greedy, where-test")
     rep.add_argument("--methods", nargs="+", default=None, help="with --analysis: the METHOD folders to read")
     rep.add_argument("--window", type=int, default=20_000, help="with --analysis moved: env steps per window")
     ev = sub.add_parser("evaluate", help="test the last checkpoint of runs from fresh resets (more of them, and "
@@ -128,7 +128,8 @@ def reproduce_command(args) -> int:
         if args.plan:
             print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers))
             return 0
-        print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers).split("\n\n")[0])
+        print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers,
+                                  ending="starting what is left"), flush=True)
         print(reproduce.reproduce(args.name, args.scale, args.out, args.data, args.seeds, args.workers, args.backend,
                                   progress_bar=not args.no_progress))
     except (FileNotFoundError, ValueError, RuntimeError) as err:

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import os
 import statistics
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -87,6 +87,9 @@ class Reproduction:
 
 
 FIG2_QUICK = Scale(seeds=(0, 1, 2), steps=15_000, note="quick: seeds 0-2 of 0-9, 15,000 of 30,000 env steps per run")
+# OMEGA's rollouts move the block more than HER's from 10,000 env steps on (seed 0: 26 % against 1 % in 10-20k)
+PUSH_QUICK = Scale(seeds=(0,), steps=18_000, folders=("fig2/fetch-push/successor-her", "fig2/fetch-push/successor-omega"),
+                   note="quick: HER and OMEGA on the successor critic, seed 0 of 0-2, 18,000 env steps per run")
 REPRODUCTIONS = {r.name: r for r in (
     Reproduction("fig2", "Fig. 2: HER, ACHIEVED, OMEGA on UVFA and ESM on the successor critic, point-smaze",
                  ("fig2/point-smaze/*",),
@@ -118,9 +121,13 @@ REPRODUCTIONS = {r.name: r for r in (
                        figure={"budget": 20_000}, note="quick: UVFA only, seeds 0-1, 20,000 of 40,000 env steps"),
                  figure={"budget": 40_000}),
     Reproduction("fetch-explore", "How often each selector's rollouts moved the block, fetch-push (the Fig. 2 runs there)",
-                 ("fig2/fetch-push/*",),
-                 Scale(seeds=(0,), steps=18_000, folders=("fig2/fetch-push/successor-her", "fig2/fetch-push/successor-omega"),
-                       note="quick: HER and OMEGA on the successor critic, seed 0 of 0-2, 18,000 env steps per run")),
+                 ("fig2/fetch-push/*",), PUSH_QUICK),
+    Reproduction("selection-lite", "Notebook 03's figure: the Fig. 2 runs of the paper's comparison, Fig. 2 and Fig. 4",
+                 ("fig2/point-smaze/uvfa-*", "fig2/point-smaze/successor-esm"), FIG2_QUICK, runs_of="fig2"),
+    Reproduction("push-exploration", "Notebook 04's figure: every selector on the successor critic, block moved, fetch-push",
+                 ("fig2/fetch-push/successor-her", "fig2/fetch-push/successor-achieved",
+                  "fig2/fetch-push/successor-omega", "fig2/fetch-push/successor-esm"),
+                 replace(PUSH_QUICK, figure={"until": 18_000}), runs_of="fetch-explore"),
     Reproduction("critics", "The critic benchmark: UVFA and the successor critic's readings of phi, fetch-reach and push",
                  ("benchmarks/critics/fetch-reach/*", "benchmarks/critics/fetch-push/*"),
                  Scale(folders=("benchmarks/critics/fetch-reach/*",), note="quick: fetch-reach only"), level=0.9),
@@ -320,13 +327,15 @@ def settings_text(config: TrainConfig) -> str:
     return ", ".join(changed) or "the task defaults"
 
 
-def plan_text(name: str, scale: str | Scale = "full", out=None, data=DATA, seeds=(), workers: int | None = None) -> str:
-    """What ``reproduce NAME --plan`` prints: every setting's runs, what is left of them and its cost."""
+def plan_text(name: str, scale: str | Scale = "full", out=None, data=DATA, seeds=(), workers: int | None = None,
+              ending: str = "nothing started (--plan)") -> str:
+    """What ``reproduce NAME --plan`` prints: every setting's runs, what is left of them and its cost
+    (``ending``: its last words)."""
     reproduction = get(name)
     label = scale if isinstance(scale, str) else "custom"
     out = Path(out) if out is not None else default_out(reproduction, label)
     if name == "tabular":
-        return tabular_plan(reproduction, scale_of(reproduction, scale), out, seeds)
+        return tabular_plan(reproduction, scale_of(reproduction, scale), out, seeds, ending)
     planned = jobs(reproduction, scale, out, data, seeds)
     total, seconds = cost(planned, out, Path(data), workers)
     note = scale_of(reproduction, scale).note
@@ -350,7 +359,7 @@ def plan_text(name: str, scale: str | Scale = "full", out=None, data=DATA, seeds
     slots = min(workers or CORES, os.cpu_count() or CORES)
     lines += ["", f"total: {total.runs} runs ({total.todo} to run), {total.env_steps:,} env steps left, "
               f"~{total.core_s / 3600:.2f} core-hours; ~{hours(total.wall_s)} wall-clock on {slots} workers "
-              f"(this machine: {os.cpu_count()} cores); nothing started (--plan)"]
+              f"(this machine: {os.cpu_count()} cores); {ending}"]
     return "\n".join(lines)
 
 
@@ -452,7 +461,7 @@ def tabular_seeds(scale: Scale, seeds=()) -> list[int]:
     return sorted(set(scale.seeds if scale.seeds is not None else TABULAR_SEEDS) | set(seeds))
 
 
-def tabular_plan(reproduction: Reproduction, scale: Scale, out: Path, seeds=()) -> str:
+def tabular_plan(reproduction: Reproduction, scale: Scale, out: Path, seeds=(), ending: str = "") -> str:
     from .exploration import METHODS
 
     wanted = tabular_seeds(scale, seeds)
@@ -460,7 +469,7 @@ def tabular_plan(reproduction: Reproduction, scale: Scale, out: Path, seeds=()) 
     return (f"reproduce tabular: {reproduction.what}" + (f"\n  {scale.note}" if scale.note else "")
             + f"\ninto {out}/tabular/METHOD/seedK.npz; {len(METHODS)} methods x seeds {' '.join(map(str, wanted))}: "
             f"{len(todo)} runs to do, ~{len(todo) * TABULAR_S_PER_RUN / 60:.1f} min on one core (measured: "
-            "0.7-1.9 s per run); nothing started (--plan)")
+            f"0.7-1.9 s per run); {ending}")
 
 
 def reproduce_tabular(reproduction: Reproduction, scale: Scale, out: Path, seeds, label: str, log=print) -> str:

@@ -54,9 +54,10 @@ class Job:
 
     @property
     def past_budget(self) -> bool:
-        """An unfinished run that already holds more env steps than this job's budget."""
+        """An unfinished run that already holds this job's budget of env steps, or more (continued
+        without its checkpoint, it would start again)."""
         run = Run(self.out)
-        return run.exists() and not run.is_finished(self.config.steps) and run.steps_done() > self.config.steps
+        return run.exists() and not run.is_finished(self.config.steps) and run.steps_done() >= self.config.steps
 
 
 def parse_grid(items: list[str] | None) -> dict[str, list]:

@@ -34,3 +34,19 @@ def test_an_unknown_analysis_or_folder_is_refused(tmp_path, capsys):
     assert "no folder" in capsys.readouterr().err
     assert main(["report", str(SMAZE), "--analysis", "collapse", "--methods", "successor-esm"]) == 0
     assert "successor-esm    seed9" in capsys.readouterr().out
+
+
+def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path):
+    from esm_lite.config import TrainConfig
+    from esm_lite.runs import read_progress
+    from esm_lite.train import train
+
+    config = TrainConfig.for_task("point-umaze", steps=600, cycles_per_epoch=1, updates_per_cycle=5, updates_per_step=0.0,
+                                  eval_every=0, batch_size=32, hidden=16, layers=1)
+    run = train(config, tmp_path / "uvfa-her" / "seed0", progress_bar=False)
+    head, cells = analyse("where-test", run.dir).splitlines()
+    last = read_progress(run.progress_path)[-1]
+    assert f"test success {last['test_success']:.1f}" in head  # the checkpoint is the policy the last evaluation saw
+    ends = cells.split("(the goal is 6)")[1].split()
+    assert len(ends) == 10 and all(0 <= int(e.split(":")[1]) <= 6 for e in ends)
+    assert analyse("where-test", tmp_path).splitlines()[0] == head  # every METHOD/seedK run under a folder

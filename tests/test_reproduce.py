@@ -123,6 +123,18 @@ def test_an_interrupted_reproduction_continues_and_redoes_no_finished_run(data, 
     assert len(json.loads((seed1.out / "config.json").read_text())["sessions"]) == 2
 
 
+def test_reproducing_into_the_stored_folder_itself_redoes_nothing_even_a_stopped_run(data, capsys):
+    stopped = data / FOLDER / "uvfa-her" / "seed1"  # stopped by hand at its last epoch, its checkpoint not committed
+    record = json.loads((stopped / "config.json").read_text())
+    (stopped / "config.json").write_text(json.dumps({**record, "status": "interrupted (stopped by hand)"}))
+    (stopped / "checkpoint.pt").unlink()
+    before = {p: p.stat().st_mtime_ns for p in data.rglob("progress.csv")}
+    assert [j.action for j in R.jobs(R.get("critics"), "full", data, data)] == ["skip"] * 3
+    assert main(["reproduce", "critics", "--data", str(data), "--out", str(data), "--no-progress"]) == 0
+    assert before == {p: p.stat().st_mtime_ns for p in data.rglob("progress.csv")}
+    assert "0 to start, 0 to continue, 2 finished already, 1 interrupted" in capsys.readouterr().out
+
+
 def test_an_unknown_name_is_refused_with_the_names(capsys):
     assert main(["reproduce", "fig99", "--plan"]) == 2
     err = capsys.readouterr().err

@@ -373,17 +373,6 @@ def test_update_cost_benchmarks_run_on_the_maze_defaults(critic):
     assert benchmark_module("foundation").update_cost(config, get_task("point-smaze").make_env(), n=3) > 0
 
 
-def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path, capsys):
-    foundation = benchmark_module("foundation")
-    run = train(tiny_config("point-umaze", steps=600), tmp_path / "run", progress_bar=False)
-    foundation.where_test([run.dir])
-    head, cells = capsys.readouterr().out.strip().splitlines()
-    last = read_progress(run.progress_path)[-1]
-    assert f"test success {last['test_success']:.1f}" in head  # the checkpoint is the policy the last evaluation saw
-    ends = cells.split("(the goal is 6)")[1].split()
-    assert len(ends) == 10 and all(0 <= int(e.split(":")[1]) <= 6 for e in ends)
-
-
 @pytest.mark.parametrize("critic,terminal,phi_state,twin_q", [
     ("uvfa", 1, "current", 0), ("uvfa", 0, "current", 0), ("uvfa", 1, "current", 1),
     ("successor", 1, "current", 0), ("successor", 1, "goal", 0), ("successor", 1, "current", 1)])
