@@ -20,7 +20,9 @@ checkpoints. At the end the figure is drawn from ``OUT`` (``esm_lite.figures.FIG
 stored runs read the same way (the same seeds, each read up to the reproduction's budget):
 seeds reaching the level, the median first env step at it and the final test success, each
 median with a bootstrap interval (``esm_lite.stats``). The same seed gives the same rows
-(``esm_lite.train``), so at the same settings the two columns agree up to the wall-clock.
+(``esm_lite.train``) with the same code on the same machine; across the commits since a run was
+stored the floats may move a little (checked on fetch-reach, seed 0, 1,000 env steps, on both
+critics: the same test successes, critic losses within 4 %), and over long runs such differences can grow.
 
 The cost (``--plan``, ``--list``) is the stored runs' own: each job's env steps times the
 wall-clock per env step its setting's stored runs took (config.json and progress.csv: training
