@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "numbers with the stored ones (esm_lite.reproduce); --plan gives the cost first")
     rpr.add_argument("name", nargs="?", help="a figure (python -m esm_lite reproduce --list names them) or tabular")
     rpr.add_argument("--list", action="store_true", help="every name, what it re-runs, its quick and full cost")
+    rpr.add_argument("--rates", action="store_true", help="what 1,000 env steps took per task and critic, as the "
+                     "stored runs measured it (the throughput the costs are estimated from)")
     rpr.add_argument("--scale", choices=("full", "quick"), default="full",
                      help="full: the stored runs' settings, seeds and budgets; quick: a cut that shows the main "
                      "effect in at most 30 minutes on 2 cores (default: full)")
@@ -122,6 +124,9 @@ def reproduce_command(args) -> int:
     try:
         if args.list:
             print(reproduce.list_text(args.data, args.workers))
+            return 0
+        if args.rates:
+            print(reproduce.rates_text(args.data))
             return 0
         if not args.name:
             raise ValueError("give a name, or --list; choose one of: " + ", ".join(reproduce.names()))

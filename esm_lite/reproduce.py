@@ -264,15 +264,33 @@ def ms_per_step(folder: Path) -> float | None:
 
 
 @lru_cache(maxsize=4)
-def _task_rates(data: str) -> dict:
-    """{(task, critic): median ms per env step} over every stored run under ``data``."""
+def stored_rates(data: str) -> dict:
+    """{(task, critic): [ms per env step of each stored run]} over every run under ``data``
+    (training and evaluation wall-clock at its last row, over its env steps)."""
     rates: dict = {}
-    for path in Path(data).rglob("seed*/config.json"):
+    for path in sorted(Path(data).rglob("seed*/config.json")):
         settings = Run(path.parent).record().get("settings", {})
         rows = read_progress(path.parent / "progress.csv") if (path.parent / "progress.csv").exists() else []
         if "critic" in settings and rows and rows[-1]["env_steps"] > 0:
             rates.setdefault((settings["task"], settings["critic"]), []).append(rows[-1]["wall_s"] / rows[-1]["env_steps"] * 1e3)
-    return {k: statistics.median(v) for k, v in rates.items()}
+    return rates
+
+
+def _task_rates(data: str) -> dict:
+    """{(task, critic): median ms per env step} over every stored run under ``data``."""
+    return {k: statistics.median(v) for k, v in stored_rates(data).items()}
+
+
+def rates_text(data=DATA) -> str:
+    """What 1,000 env steps of training (with its evaluations) took per task and critic, as the
+    stored runs measured it (``reproduce --rates``): the median and range over the runs."""
+    lines = ["| task | critic | stored runs | s per 1,000 env steps: median | range |", "|---|---|---|---|---|"]
+    for (task, critic), rates in sorted(stored_rates(str(data)).items()):
+        lines.append(f"| {task} | {critic} | {len(rates)} | {statistics.median(rates):.1f} | "
+                     f"{min(rates):.1f}-{max(rates):.1f} |")
+    return "\n".join(lines) + ("\n\nfrom each run's config.json and progress.csv (its last row's wall-clock over its env "
+                               "steps); the runs often shared the 2 cores two or three at a time, and the selectors "
+                               "differ (ESM and OMEGA select goals, maze rollouts end at their goals)")
 
 
 def job_rate(job: Job, out: Path, data: Path) -> float:

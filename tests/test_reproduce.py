@@ -165,3 +165,10 @@ def test_rows_are_read_to_the_epoch_that_reaches_the_budget_and_jobs_fill_free_s
     rows = [{"env_steps": s} for s in (90, 180, 260, 350)]
     assert R.read_to(rows, 180) == rows[:2] and R.read_to(rows, 200) == rows[:3] and R.read_to(rows, 999) == rows
     assert R.wall_clock([10, 10, 10], 2) == 20 and R.wall_clock([30, 10, 10, 10], 2) == 30
+
+
+def test_the_rates_are_the_stored_runs_wall_clock_per_env_step(data, capsys):
+    assert main(["reproduce", "--rates", "--data", str(data)]) == 0
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("| fetch-reach | uvfa |"))
+    rates = [read_progress(p)[-1]["wall_s"] / read_progress(p)[-1]["env_steps"] * 1e3 for p in data.rglob("progress.csv")]
+    assert row.split(" | ")[2] == "3" and row.split(" | ")[3] == f"{sorted(rates)[1]:.1f}"
