@@ -34,7 +34,7 @@ Eq.(2) online". Both readings are implemented:
   behaviour action taken at s', not a' = pi'(s', g): an off-policy bias the current-state
   reading does not have. Acting never needs Q, so the rollout policy is unaffected.
 
-The default is ``current``, from the measurement in benchmarks/critics.py (fetch-reach,
+The default is ``current``, from the measurement of `python -m esm_lite reproduce critics` (fetch-reach,
 HER, 5,000 env steps, seeds 0-2): the current-state reading reached test success 0.9 in
 every seed, the next-state reading stayed at 0-0.1. A likely reason: with phi(s', g) of the
 stored s', the actor's gradient of Eq. (5) flows only through psi(s, a) and ignores that

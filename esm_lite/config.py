@@ -158,7 +158,7 @@ class TrainConfig:
         return asdict(self)
 
 
-# A matched comparison of the critics (Fig. 3 with benchmarks/fig3.py --matched): each critic's
+# A matched comparison of the critics (Fig. 3, python -m esm_lite reproduce fig3-matched): each critic's
 # setting that gives both the same gradient bound (--grad-clip: on the UVFA critic's whole gradient,
 # on each successor block's in its own step) and the same samples per update (one minibatch)
 MATCHED = {"uvfa": {"clip_uvfa": 1}, "successor": {"successor_batches": 1}}
