@@ -386,6 +386,27 @@ def test_moved_probabilities_check():
         fails(exercises.check_moved_probabilities, wrong)
 
 
+FALLBACKS_03_04 = {"check_eq6_goals": "eq6_goals", "check_omega_pick": "omega_pick",
+                   "check_her_relabel": "her_relabel", "check_moved_probabilities": "moved_probabilities"}
+
+
+def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
+    for name, fallback in FALLBACKS_03_04.items():
+        assert getattr(exercises, name).fallback is getattr(exercises, fallback)
+    solvers = set(FALLBACKS_03_04.values()) | {"eq6_scores", "successor_matching", "goal_scores", "select_goals",
+                                               "q_value", "lowest_density_achievable", "inspect", "future_steps",
+                                               "sample_transitions", "sample"}
+    for notebook in ("03", "04"):
+        path = next(p for p in editions.sources() if p.name.startswith(notebook))
+        checks = [c.source for c in editions.student(nbformat.read(path, as_version=4)).cells if "check" in editions.tags(c)]
+        assert len(checks) >= 2, f"{path.name}: at least two checked exercises"
+        for source in checks:
+            target, _, call = source.partition("=")  # the name the notebook gives the result may be the solver's
+            assert any(f"exercises.{n}," in call for n in FALLBACKS_03_04), source
+            named = solvers & set(re.findall(r"\w+", call))
+            assert not named, f"{path.name}: the check cell {source!r} names {named}"
+
+
 # ----- the student edition's stubs ---------------------------------------------------
 
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
