@@ -159,12 +159,14 @@ def _time(stamp: str) -> datetime:
 
 
 def timings_markdown(nb, seconds: float, machine: str, busy: str = "") -> str:
-    """The text of a notebook's ``timings`` cell: its measured time at teaching scale per section;
-    ``busy`` says what else ran on the machine (the times are then an upper bound)."""
-    rows = "\n".join(f"| {heading} | {s / 60:.1f} min |" for heading, s in section_times(nb))
-    return (f"**Time at teaching scale** (measured by `python -m esm_lite notebooks executed` on {machine}, "
-            f"{time.strftime('%Y-%m-%d')}{busy}): {seconds / 60:.1f} min for the whole notebook, per section:\n\n"
-            f"| section | time |\n|---|---|\n{rows}")
+    """The text of a notebook's ``timings`` cell, one or two lines: its measured compute time at
+    teaching scale on ``machine`` and the sections that take more than 0.1 min of it; ``busy``
+    says what else ran on the machine (the times are then an upper bound)."""
+    slow = [f"{heading} ({s / 60:.1f} min)" for heading, s in section_times(nb) if s / 60 > 0.1]
+    where = (f"the sections that take more than 0.1 min: {'; '.join(slow)}" if slow
+             else "no section takes more than 0.1 min")
+    return (f"**Compute at teaching scale:** about {seconds / 60:.1f} min on {machine} (measured by "
+            f"`python -m esm_lite notebooks executed`{busy}); {where}.")
 
 
 def _set_timings(nb, text: str) -> bool:
@@ -197,9 +199,8 @@ def build(edition: str, only=None, folder: Path = NOTEBOOKS) -> list[Path]:
             from .runs import machine_info
 
             m = machine_info()
-            busy = (f", with other work keeping the cores busy (load {load:.1f} at the start): an upper bound"
-                    if load > 0.5 * m["cpus"] else "")
-            text = timings_markdown(out_nb, took, f"a {m['cpus']}-core machine ({m['platform']}, torch {m['torch']})", busy)
+            busy = ", with other work keeping the cores busy: an upper bound" if load > 0.5 * m["cpus"] else ""
+            text = timings_markdown(out_nb, took, f"a {m['cpus']}-core CPU", busy)
             if _set_timings(out_nb, text) and _set_timings(nb, text):
                 nbformat.write(nb, src)
                 student_path = edition_path(src, "student")

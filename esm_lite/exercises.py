@@ -19,7 +19,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 01 | greedy diverse set U (Alg. 2 line 6) | ``check_select_diverse`` | ``matching.select_diverse`` |
 | 01 | Eq. (6) with the first-reach value | ``check_first_reach_scores`` | ``tabular.first_reach_scores`` |
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
-| 02 | the alternating, bounded critic update | ``check_alternating_update`` | ``successor.alternating_update`` |
+| 02 | predict, then verify: the critic with raw heads | ``check_raw_heads_prediction`` | ``raw_heads_outcome`` (stored runs) |
 | 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
 | 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
@@ -201,64 +201,43 @@ def check_bootstrap_target(target_fn, obs_dim: int = 10, goal_dim: int = 3, act_
                                            "esm_lite.agent.DDPG.target_q"):
                 yours = torch.as_tensor(target_fn(agent, batch, phi_state)).numpy()
             _same(yours, want,
-                  f"target ({phi_state} reading): r + gamma (1 - r) psi'(s', a')^T phi'(x, g) with the TARGET nets, "
-                  "a' = pi'(s', g), clipped to [0, 1]", atol=1e-5)
+                  f"target ({phi_state} reading): r + gamma (1 - r) psi_targ(s', a')^T phi_targ(x', g) with the TARGET nets, "
+                  "a' = pi_targ(s', g), clipped to [0, 1]; x' is the state after the one phi sees at (s, a)", atol=1e-5)
 
 
-def _alternating_reference(agent, batch_1, batch_2):
-    from . import successor
-    return successor.alternating_update(agent, batch_1, batch_2)
+RAW_HEADS_RUNS = "successor-her_unit_features=0"
+"""The stored fetch-reach runs of the successor critic with raw heads (``data/benchmarks/critics/fetch-reach``)."""
 
 
-@falls_back_to(_alternating_reference)
-def check_alternating_update(update_fn, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
-    """Two calls of ``update_fn(agent, batch_1, batch_2)`` move psi and phi as Alg. 1 lines 12-17
-    do: a bounded psi step on batch_1, then a bounded phi step on batch_2 (whose Q sees the moved
-    psi), each on the squared TD error against the fixed target; nothing else moves."""
-    grad_clip = 0.05
-    yours, ref = (toy_agent(obs_dim, goal_dim, act_dim, grad_clip=grad_clip) for _ in range(2))
-    ref.load_state_dict(yours.state_dict())
-    blocks = lambda agent: {"psi": agent.critic.psi_net, "phi": agent.critic.phi_net}  # noqa: E731
+def raw_heads_outcome(folder=None) -> dict:
+    """What the stored raw-heads runs (3 seeds of 5,000 env steps) show at their last epoch, median
+    over seeds: whether Q = psi^T phi leaves [0, 1] (a mean squared TD error above 1 says so, since a
+    target y and a Q both in [0, 1] differ by at most 1), whether the critic loss falls below 0.01,
+    and whether test success reaches 0.9."""
+    from .figures import DATA, load_curves
 
-    def record(agent, log):  # (block, gradient norm) at each optimiser step, as the optimiser sees it
-        patches = []
-        for block, opt in (("psi", agent.psi_opt), ("phi", agent.phi_opt)):
-            def step(*args, _block=block, _real=opt.step, **kwargs):
-                grads = [p.grad.norm() for p in blocks(agent)[_block].parameters() if p.grad is not None]
-                log.append((_block, float(torch.norm(torch.stack(grads))) if grads else 0.0))
-                return _real(*args, **kwargs)
-            patches.append(mock.patch.object(opt, "step", step))
-        return patches
+    folder = DATA / "benchmarks" / "critics" / "fetch-reach" if folder is None else folder
+    loss = float(np.median(load_curves(folder, "critic_loss")[RAW_HEADS_RUNS][1][:, -1]))
+    success = float(np.median(load_curves(folder, "test_success")[RAW_HEADS_RUNS][1][:, -1]))
+    return {"Q leaves [0, 1]": loss > 1.0, "critic loss falls below 0.01": loss < 0.01,
+            "test success reaches 0.9": success >= 0.9}
 
-    fixed = [net for net in (yours.actor, yours.actor_target, yours.critic_target)]
-    before = [[p.clone() for p in net.parameters()] for net in fixed]
-    for seeds in ((3, 4), (6, 7)):  # two updates: a gradient left over from the first must not leak into the second
-        b1, b2 = (random_batch(s, obs_dim, goal_dim, act_dim) for s in seeds)
-        want_log, your_log = [], []
-        with contextlib.ExitStack() as stack:
-            for patch in record(ref, want_log):
-                stack.enter_context(patch)
-            _alternating_reference(ref, b1, b2)
-        with contextlib.ExitStack() as stack:
-            for patch in record(yours, your_log):
-                stack.enter_context(patch)
-            stack.enter_context(_without("esm_lite.agent.DDPG.block_step", "esm_lite.agent.DDPG.update",
-                                         "esm_lite.agent.DDPG.critic_loss", "esm_lite.successor.alternating_update"))
-            update_fn(yours, b1, b2)
-        order = [block for block, _ in your_log]
-        assert order == ["psi", "phi"], (f"the optimisers stepped as {order}: one step of psi's optimiser, then one "
-                                         "of phi's, per update")
-        for (block, mine), (_, theirs) in zip(your_log, want_log):
-            assert abs(mine - theirs) <= 1e-5 * max(1.0, theirs), (
-                f"the {block} step saw a gradient of norm {mine:.4g}, expected {theirs:.4g} (at most grad_clip = "
-                f"{grad_clip}): the gradient of THIS block only, of this step's loss only, its norm bounded on its own")
-        for block in ("psi", "phi"):
-            for p, q in zip(blocks(yours)[block].parameters(), blocks(ref)[block].parameters()):
-                assert torch.allclose(p, q, atol=1e-6), (
-                    f"{block} differs from Alg. 1's update: psi steps on batch_1, then phi on batch_2 with the "
-                    "moved psi, each on mean (Q - y)^2 with y the fixed TD target of the target networks")
-    assert all(torch.equal(p, b) for net, saved in zip(fixed, before) for p, b in zip(net.parameters(), saved)), \
-        "the actor or a target network moved: the critic update steps psi and phi only"
+
+@falls_back_to(raw_heads_outcome)
+def check_raw_heads_prediction(predict) -> None:
+    """``predict()`` returns the learner's prediction for the raw-heads critic, a dict with the keys
+    of ``raw_heads_outcome``, each True or False; checked against the stored runs."""
+    want = raw_heads_outcome()
+    with _without("esm_lite.exercises.raw_heads_outcome", "esm_lite.figures.load_curves"):
+        yours = predict()  # a prediction, not a look at the stored runs
+    assert isinstance(yours, dict) and set(yours) == set(want), \
+        f"return a dict with exactly the keys {list(want)}, each True or False"
+    for key, value in yours.items():
+        assert isinstance(value, (bool, np.bool_)), f"{key!r}: {value!r} is not True or False"
+    wrong = [key for key in want if bool(yours[key]) != want[key]]
+    assert not wrong, (f"the stored raw-heads runs disagree with your prediction on {wrong}: look at the figure "
+                       "below, then ask what holds the scale of psi^T phi when nothing normalises the heads "
+                       "(the target y is clipped to [0, 1])")
 
 
 # ----- notebook 03 ----------------------------------------------------------------

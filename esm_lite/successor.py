@@ -36,10 +36,11 @@ def successor_q(critic, obs, goal, action, phi_obs) -> torch.Tensor:
 
 
 def bootstrap_target(agent, batch: dict, phi_state: str) -> torch.Tensor:
-    """Eq. (3)'s target y = r + gamma (1 - r) psi'(s', a')^T phi'(x, g), a' = pi'(s', g), clipped
-    to [0, 1]; x = s' for the current-state reading, x = s'' (stored) for the next-state one. One step
-    and one critic: it matches ``DDPG.td_target`` of agents with ``n_step`` 1 and no ``twin_q`` (the
-    fetch-reach agents of notebook 02), not the maze defaults (16 steps, two critics)."""
+    """Eq. (3)'s target y = r + gamma (1 - r) psi_targ(s', a')^T phi_targ(x', g), a' = pi_targ(s', g)
+    (the target networks), clipped to [0, 1]; x' = s' for the current-state reading, x' = s'' (stored) for
+    the next-state one. One step and one critic: it matches ``DDPG.td_target`` of agents with
+    ``n_step`` 1 and no ``twin_q`` (the fetch-reach agents of notebook 02), not the maze defaults
+    (16 steps, two critics)."""
     if phi_state not in ("current", "next"):
         raise ValueError(f"phi_state must be 'current' or 'next', got {phi_state!r}")
     x_key = "next_obs" if phi_state == "current" else "next2_obs"

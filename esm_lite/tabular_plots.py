@@ -53,27 +53,36 @@ def plot_td_error(n_updates, errors, gamma: float):
 
 
 def plot_sr_rows(env: GridWorld, M, states, labels=None):
-    """Rows M(s, .) drawn on the grid, one panel per state in ``states``."""
+    """Rows M(s, .) drawn on the grid, one panel per state in ``states`` (at most two), on one
+    shared colour scale; the start state s of each row is outlined in cyan."""
     states = list(states)
-    labels = labels or [f"M(s={s}, .)" for s in states]
-    fig, axes = plt.subplots(1, len(states), figsize=(3.2 * len(states), 2.9))
-    for ax, s, label in zip(np.atleast_1d(axes), states, labels):
-        _draw_grid(ax, env, M[s], label, cmap="magma")
+    if not 1 <= len(states) <= 2:
+        raise ValueError(f"one or two rows, got {len(states)}")
+    labels = labels or [f"M(s={s}, .), s outlined" for s in states]
+    fig, axes = plt.subplots(1, len(states), figsize=(3.4 * len(states), 3.0), squeeze=False, layout="constrained")
+    vmax = max(float(M[s].max()) for s in states)
+    for ax, s, label in zip(axes[0], states, labels):
+        image = _draw_grid(ax, env, M[s], label, cmap="magma", colorbar=False)
+        image.set_clim(0.0, vmax)
         row, col = env.cells[s]
-        ax.plot(col, row, "c*", markersize=10, markeredgecolor="k", zorder=4)
-    fig.tight_layout()
+        ax.add_patch(plt.Rectangle((col - 0.5, row - 0.5), 1, 1, fill=False, edgecolor="cyan", lw=2.5, zorder=6))
+    fig.colorbar(image, ax=list(axes[0]), fraction=0.046, pad=0.03, label="discounted visits (shared scale)")
     return fig
 
 
-def plot_eigenvectors(env: GridWorld, eigvals, eigvecs):
-    """Leading eigenvectors of the SR on the grid; their sign changes fall on bottlenecks."""
+def plot_eigenvectors(env: GridWorld, eigvals, eigvecs, first: int = 1):
+    """Eigenvectors of the SR on the grid (at most two, the columns of ``eigvecs``, numbered from
+    ``first`` in order of eigenvalue), on one colour scale; their sign changes fall on bottlenecks."""
     n = eigvecs.shape[1]
-    fig, axes = plt.subplots(1, n, figsize=(3.0 * n, 2.8))
+    if not 1 <= n <= 2:
+        raise ValueError(f"one or two eigenvectors, got {n}")
+    fig, axes = plt.subplots(1, n, figsize=(3.4 * n, 3.0), squeeze=False, layout="constrained")
     limit = np.abs(eigvecs).max()
-    for i, ax in enumerate(np.atleast_1d(axes)):
-        image = _draw_grid(ax, env, eigvecs[:, i], f"eigenvector {i + 1} ({eigvals[i]:.1f})", cmap="coolwarm")
+    for i, ax in enumerate(axes[0]):
+        image = _draw_grid(ax, env, eigvecs[:, i], f"eigenvector {first + i} (eigenvalue {eigvals[i]:.1f})",
+                           cmap="coolwarm", colorbar=False)
         image.set_clim(-limit, limit)
-    fig.tight_layout()
+    fig.colorbar(image, ax=list(axes[0]), fraction=0.046, pad=0.03, label="entry (shared scale)")
     return fig
 
 
@@ -127,10 +136,10 @@ def plot_selections(env: GridWorld, sampled_states, U_states, panels):
     sampled = env.cells[np.asarray(sampled_states)]
     for ax, (goal_states, scores, title) in zip(axes[0], panels):
         _draw_grid(ax, env, scores, title, cmap="Greens")
-        ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled (n)", zorder=2)
+        ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled states", zorder=2)
         goals = env.cells[np.asarray(goal_states)]  # the stars sit a third of a cell up-right, under U's numbers
         ax.plot(goals[:, 1] + 0.3, goals[:, 0] - 0.3, "*", color="gold", markeredgecolor="k", markersize=12,
-                label="goals (k_g)", zorder=3)
+                label="behaviour goals", zorder=3)
         for order, s in enumerate(U_states, start=1):
             row, col = env.cells[s]
             ax.text(col, row, str(order), ha="center", va="center", color="red", fontsize=8, fontweight="bold",
@@ -155,7 +164,7 @@ def plot_curves(results: dict, key: str = "test_success", ylabel: str = "test su
     ax.set_ylabel(ylabel)
     ax.set_ylim(-0.03, 1.03)
     ax.set_title(f"median and 25th-75th percentile over {n_seeds} seeds", fontsize=9)
-    ax.legend(fontsize=8, title="lines that coincide lie on top of each other", title_fontsize=7)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -178,13 +187,16 @@ def plot_goal_distance(results: dict, env: GridWorld, window: int = 10):
     return fig
 
 
-def plot_coverage(results: dict, env: GridWorld):
-    """Fraction of seeds whose replay buffer visited each state, one panel per method."""
-    methods = [m for m in METHODS if m in results]
-    fig, axes = plt.subplots(len(methods), 1, figsize=(5.0, 1.4 * len(methods)))
-    for ax, method in zip(np.atleast_1d(axes), methods):
-        visited = np.mean([r.visits > 0 for r in results[method]], axis=0)
-        image = _draw_grid(ax, env, visited, f"{method.upper()}: fraction of seeds that visited", cmap="Blues")
+def plot_coverage(results: dict, env: GridWorld, methods=("omega", "esm")):
+    """Fraction of seeds whose replay buffer visited each state, one panel per method in
+    ``methods`` (at most two), on one colour scale."""
+    methods = [m for m in methods if m in results]
+    if not 1 <= len(methods) <= 2:
+        raise ValueError(f"one or two methods of {sorted(results)}, got {methods}")
+    fig, axes = plt.subplots(1, len(methods), figsize=(4.6 * len(methods), 2.4), squeeze=False, layout="constrained")
+    for ax, method in zip(axes[0], methods):
+        image = _draw_grid(ax, env, np.mean([r.visits > 0 for r in results[method]], axis=0),
+                           f"{method.upper()}: fraction of seeds that visited", cmap="Blues", colorbar=False)
         image.set_clim(0, 1)
-    fig.tight_layout()
+    fig.colorbar(image, ax=list(axes[0]), fraction=0.046, pad=0.03)
     return fig

@@ -151,58 +151,24 @@ def test_bootstrap_target_check():
         fails(exercises.check_bootstrap_target, bootstrap_variant(**wrong))
 
 
-def alternating_variant(joint=False, leak=False, clip=True, clip_total=False, same_batch=False, online_target=False):
-    def update(agent, batch_1, batch_2):
-        def loss_of(batch):
-            if online_target:
-                with torch.no_grad():
-                    o2, g2 = agent.inputs(batch["next_obs"], batch["goal"])
-                    q2 = agent.critic(o2, g2, agent.actor(o2, g2), agent.phi_inputs(batch)[1])
-                    r = agent.tensor(batch["reward"])
-                    y = (r + agent.settings.gamma * (1 - r) * q2).clamp(0, 1)
-            else:
-                y = agent.td_target(batch)
-            o, g = agent.inputs(batch["obs"], batch["goal"])
-            return ((agent.critic(o, g, agent.tensor(batch["action"]), agent.phi_inputs(batch)[0]) - y) ** 2).mean()
-        if joint:  # one loss, both blocks stepped from it: phi's step does not see the moved psi
-            loss = loss_of(batch_1)
-            agent.critic.zero_grad()
-            loss.backward()
-            for block, opt in (("psi", agent.psi_opt), ("phi", agent.phi_opt)):
-                torch.nn.utils.clip_grad_norm_(agent.block_parameters(block), agent.settings.grad_clip)
-                opt.step()
-            return
-        for block, batch in (("psi", batch_1), ("phi", batch_1 if same_batch else batch_2)):
-            params = agent.block_parameters(block)
-            opt = agent.psi_opt if block == "psi" else agent.phi_opt
-            loss = loss_of(batch)
-            if not leak:
-                agent.critic.zero_grad()
-            loss.backward()
-            if clip:
-                torch.nn.utils.clip_grad_norm_(agent.critic.parameters() if clip_total else params, agent.settings.grad_clip)
-            opt.step()
-    return update
-
-
-def test_alternating_update_check():
-    exercises.check_alternating_update(solution("02", "my_alternating_update"))
-    exercises.check_alternating_update(alternating_variant())
-    for wrong in (dict(joint=True), dict(leak=True), dict(clip=False), dict(clip_total=True), dict(same_batch=True),
-                  dict(online_target=True)):
-        fails(exercises.check_alternating_update, alternating_variant(**wrong))
-
-
-def test_an_update_that_clears_its_gradients_afterwards_passes():
-    def tidy(agent, batch_1, batch_2):
-        solution("02", "my_alternating_update")(agent, batch_1, batch_2)
-        agent.critic.zero_grad(set_to_none=True)
-    exercises.check_alternating_update(tidy)
+def test_raw_heads_prediction_check():
+    exercises.check_raw_heads_prediction(solution("02", "my_raw_heads_prediction"))
+    truth = exercises.raw_heads_outcome()
+    assert truth == {"Q leaves [0, 1]": True, "critic loss falls below 0.01": False, "test success reaches 0.9": False}
+    unit_heads = {"Q leaves [0, 1]": False, "critic loss falls below 0.01": True, "test success reaches 0.9": True}
+    for wrong in (lambda: unit_heads,                                       # "nothing changes": the unit-heads outcome
+                  lambda: {**truth, "Q leaves [0, 1]": False},              # the clipped target keeps Q in [0, 1]
+                  lambda: {**truth, "test success reaches 0.9": True},      # a large loss, but it still learns
+                  lambda: {k: v for k, v in truth.items() if k != "Q leaves [0, 1]"},  # a key missing
+                  lambda: {k: int(v) for k, v in truth.items()},            # 0/1 instead of True/False
+                  lambda: list(truth.values()),
+                  exercises.raw_heads_outcome):                             # the stored answer, handed back
+        fails(exercises.check_raw_heads_prediction, wrong)
 
 
 FALLBACKS_01_02 = {"check_td_sr_update": "td_sr_update", "check_select_diverse": "select_diverse",
                    "check_first_reach_scores": "first_reach_scores", "check_bootstrap_target": "bootstrap_target",
-                   "check_alternating_update": "alternating_update"}
+                   "check_raw_heads_prediction": "raw_heads_outcome"}
 
 
 def test_a_stub_gets_the_checks_fallback_and_no_check_cell_of_01_02_names_it():
@@ -329,8 +295,8 @@ def test_omega_pick_check(maze_agent_and_buffer, uvfa_maze_agent):
     (exercises.check_select_diverse, lambda F, k, first: exercises.matching.select_diverse(F, k, first=first)),
     (exercises.check_first_reach_scores, lambda *a: exercises.tabular.first_reach_scores(*a)),
     (exercises.check_bootstrap_target, lambda agent, batch, phi_state: agent.td_target(batch)),
-    (exercises.check_alternating_update, lambda agent, b1, b2: (agent.block_step("psi", b1), agent.block_step("phi", b2))),
-], ids=["td", "select", "first-reach", "target", "alternating"])
+    (exercises.check_raw_heads_prediction, lambda: exercises.raw_heads_outcome()),
+], ids=["td", "select", "first-reach", "target", "raw-heads"])
 def test_a_stub_that_calls_the_package_is_refused(check, reference):
     with pytest.raises(AssertionError, match="switches off"):
         check(reference)
@@ -411,7 +377,7 @@ def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
 
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
                                             ("01", "my_first_reach_scores"),
-                                            ("02", "my_bootstrap_target"), ("02", "my_alternating_update"),
+                                            ("02", "my_bootstrap_target"), ("02", "my_raw_heads_prediction"),
                                             ("03", "my_eq6_goals"), ("03", "my_omega_pick"),
                                             ("04", "my_her_relabel"), ("04", "my_moved_probabilities")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
