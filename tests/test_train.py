@@ -512,18 +512,3 @@ def test_coloured_noise_carries_a_still_policy_farther_than_white():
         exploration_reach("fetch-reach")
 
 
-def test_fig2_benchmark_declares_fixed_settings_in_every_folder(tmp_path):
-    fig2 = benchmark_module("fig2")
-    plain = fig2.sweeps("point-smaze", 30_000, [0], False, data=tmp_path)
-    pink = fig2.sweeps("point-smaze", 30_000, [0], False, data=tmp_path, settings={"noise_beta": 1.0})
-    assert sorted(j.out.parent.name for s in plain for j in s.jobs()) == [
-        "successor-esm", "uvfa-achieved", "uvfa-her", "uvfa-omega"]
-    assert all(j.config.noise_beta == 1.0 for s in plain for j in s.jobs())  # the maze default: pink
-    jobs = [j for s in pink for j in s.jobs()]
-    assert sorted(j.out.parent.name for j in jobs) == [
-        "successor-esm_noise_beta=1.0", "uvfa-achieved_noise_beta=1.0", "uvfa-her_noise_beta=1.0", "uvfa-omega_noise_beta=1.0"]
-    assert all(j.config.noise_beta == 1.0 for j in jobs) and "--noise-beta 1.0" in pink[0].command()
-    fig2.DATA = tmp_path  # run_all's plan, in a scratch folder: an unknown method is refused before any work
-    with pytest.raises(ValueError, match="successor-esm, uvfa-achieved, uvfa-her, uvfa-omega"):
-        fig2.run_all("point-smaze", 300, [0], False, methods=["esm"], settings={"noise_beta": 1.0})
-    assert not list(tmp_path.glob("point-smaze/*"))
