@@ -8,8 +8,9 @@ import torch
 
 from esm_lite.agent import DDPG
 from esm_lite.config import TrainConfig
+from test_successor import make_batch as batch, params  # the same random minibatch and parameter copies
 
-OBS, GOAL, ACT, B = 10, 3, 4, 32
+OBS, GOAL, ACT = 10, 3, 4
 
 
 def agent_for(**kw) -> DDPG:
@@ -19,17 +20,6 @@ def agent_for(**kw) -> DDPG:
     agent.obs_norm.update(np.random.default_rng(0).normal(size=(100, OBS)))
     agent.goal_norm.update(np.random.default_rng(1).normal(size=(100, GOAL)))
     return agent
-
-
-def batch(seed: int = 0) -> dict:
-    rng = np.random.default_rng(seed)
-    f = lambda *shape: rng.normal(size=shape).astype(np.float32)  # noqa: E731
-    return {"obs": f(B, OBS), "next_obs": f(B, OBS), "next2_obs": f(B, OBS), "goal": f(B, GOAL),
-            "action": np.clip(f(B, ACT), -1, 1), "reward": (rng.random(B) < 0.3).astype(np.float32)}
-
-
-def params(module) -> list:
-    return [p.detach().clone() for p in module.parameters()]
 
 
 def count(module) -> int:
@@ -51,7 +41,7 @@ def test_sigmoid_output_bounds_q_to_the_return_range():
         for layer in agent.critic.net:
             if isinstance(layer, torch.nn.Linear):
                 layer.weight.mul_(50.0)  # push the logits far out
-        b = batch()
+        b = batch(0)
         q = agent.critic(*agent.inputs(b["obs"], b["goal"]), agent.tensor(b["action"]))
     assert float(q.min()) >= 0.0 and float(q.max()) <= 1.0
     assert float(q.max()) > 0.99 or float(q.min()) < 0.01  # saturated, not squashed into the middle
@@ -64,7 +54,7 @@ def test_two_uvfa_groups_step_in_turn_each_bounded():
     assert {id(p) for p in lower}.isdisjoint(id(p) for p in upper)
     assert len(lower) + len(upper) == len(list(agent.critic.parameters()))
     reference = copy.deepcopy(agent)
-    b = batch()
+    b = batch(0)
     y = reference.td_target(b)
     norms = {}
     for block in ("lower", "upper"):
@@ -83,7 +73,7 @@ def test_a_joint_successor_step_is_one_bounded_step_of_both_blocks():
     agent = agent_for(critic="successor", successor_batches=1, successor_joint=1, grad_clip=1e-3)
     assert agent.optimizer_names == ("critic_opt",)
     reference = copy.deepcopy(agent)
-    b = batch()
+    b = batch(0)
     loss = reference.critic_loss(b)
     reference.critic_opt.zero_grad()
     loss.backward()
@@ -103,7 +93,7 @@ def test_a_joint_successor_step_is_one_bounded_step_of_both_blocks():
                                 dict(critic="uvfa", uvfa_output="sigmoid")])
 def test_factor_checkpoints_round_trip(kw):
     agent = agent_for(**kw)
-    agent.update(batch())
+    agent.update(batch(0))
     other = agent_for(**kw)
     other.load_state_dict(copy.deepcopy(agent.state_dict()))
     agent.update(batch(1))
