@@ -162,7 +162,11 @@ def results_table(groups: dict[str, list[dict]], levels=LEVELS, level: float = 0
 
 
 def _width(settings: dict) -> str:
-    return f"{settings.get('layers', '?')}x{settings.get('hidden', '?')}"
+    """Layers x width of the networks; a critic of its own width (``critic_hidden``) is named apart."""
+    width = f"{settings.get('layers', '?')}x{settings.get('hidden', '?')}"
+    if settings.get("critic_hidden"):
+        width += f" (critic {settings.get('layers', '?')}x{settings['critic_hidden']})"
+    return width
 
 
 def setup_table(groups: dict[str, list[dict]]) -> str:
