@@ -162,7 +162,7 @@ def timings_markdown(nb, seconds: float, machine: str, busy: str = "") -> str:
     """The text of a notebook's ``timings`` cell, one or two lines: its measured compute time at
     teaching scale on ``machine`` and the sections that take more than 0.1 min of it; ``busy``
     says what else ran on the machine (the times are then an upper bound)."""
-    slow = [f"{heading} ({s / 60:.1f} min)" for heading, s in section_times(nb) if s / 60 > 0.1]
+    slow = [f"{heading} ({s / 60:.1f} min)" for heading, s in section_times(nb) if round(s / 60, 1) > 0.1]
     where = (f"the sections that take more than 0.1 min: {'; '.join(slow)}" if slow
              else "no section takes more than 0.1 min")
     return (f"**Compute at teaching scale:** about {seconds / 60:.1f} min on {machine} (measured by "

@@ -87,11 +87,17 @@ def plot_eigenvectors(env: GridWorld, eigvals, eigvecs, first: int = 1):
 
 
 def plot_goal_values(env: GridWorld, value_maps, titles):
-    """Several value maps V = M r on the grid side by side (e.g. one per goal, same M)."""
-    fig, axes = plt.subplots(1, len(value_maps), figsize=(3.2 * len(value_maps), 3.0))
-    for ax, V, title in zip(np.atleast_1d(axes), value_maps, titles):
-        _draw_grid(ax, env, V, title)
-    fig.tight_layout()
+    """One or two value maps V = M r on the grid side by side (e.g. one per goal, same M), on one
+    shared colour scale."""
+    if not 1 <= len(value_maps) <= 2:
+        raise ValueError(f"one or two value maps, got {len(value_maps)}")
+    fig, axes = plt.subplots(1, len(value_maps), figsize=(3.4 * len(value_maps), 3.0), squeeze=False,
+                             layout="constrained")
+    vmin, vmax = min(float(np.min(V)) for V in value_maps), max(float(np.max(V)) for V in value_maps)
+    for ax, V, title in zip(axes[0], value_maps, titles):
+        image = _draw_grid(ax, env, V, title, colorbar=False)
+        image.set_clim(vmin, vmax)
+    fig.colorbar(image, ax=list(axes[0]), fraction=0.046, pad=0.03, label="value (shared scale)")
     return fig
 
 
@@ -198,5 +204,5 @@ def plot_coverage(results: dict, env: GridWorld, methods=("omega", "esm")):
         image = _draw_grid(ax, env, np.mean([r.visits > 0 for r in results[method]], axis=0),
                            f"{method.upper()}: fraction of seeds that visited", cmap="Blues", colorbar=False)
         image.set_clim(0, 1)
-    fig.colorbar(image, ax=list(axes[0]), fraction=0.046, pad=0.03)
+    fig.colorbar(image, ax=list(axes[0]), fraction=0.046, pad=0.03, shrink=0.7)
     return fig
