@@ -5,9 +5,10 @@ reference; a wrong answer raises AssertionError with a hint. ``tests/test_exerci
 shows that each check passes for the notebook's written-out solution and fails for
 plausible wrong answers (a sign error, a missing discount, an off-by-one).
 
-    attempt(name, check, solution, reference, *args)
+    attempt(name, check, solution, *args, reference=None)
 
-runs one check in a notebook (``reference`` left out: the one the check ``falls_back_to``, so
+runs one check in a notebook, ``args`` being what the check needs besides the learner's function
+(``reference`` left out: the one the check ``falls_back_to``, so
 that the check cell does not name the function that solves the exercise): it prints "correct" and returns ``solution`` when the check
 passes, prints "not attempted" and returns ``reference`` when the stub still raises
 NotImplementedError (the student edition, `python -m esm_lite notebooks`), and lets the
@@ -24,6 +25,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
 | 04 | the minibatch share of moved episodes | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
+| 04 | predict, then measure: rewarded goals away from the block's start under ``moved_weight`` | ``check_moved_prediction`` | ``moved_shares`` |
 """
 from __future__ import annotations
 
@@ -74,7 +76,7 @@ def falls_back_to(reference):
     return mark
 
 
-def attempt(name: str, check, solution, reference=None, *args):
+def attempt(name: str, check, solution, *args, reference=None):
     """Run ``check(solution, *args)``; return the function the rest of the notebook uses
     (``reference``, by default the one the check ``falls_back_to``)."""
     if reference is None:
@@ -385,3 +387,51 @@ def check_moved_probabilities(probabilities) -> None:
         _same(yours, want, f"lengths {length.tolist()}, moved {moved.astype(int).tolist()}, moved_weight {w}: a minibatch "
                            "draws TRANSITIONS, so a long episode is drawn more often than a short one, and each transition "
                            "of a moved episode weighs moved_weight")
+
+
+MOVED_WEIGHTS = (1, 10)
+"""The two ``moved_weight`` settings of notebook 04's prediction."""
+
+
+def moved_shares(ag, length, moved, threshold: float, draws: int = 20_000, seed: int = 0) -> dict:
+    """{w: share} for w in MOVED_WEIGHTS: of the minibatch transitions that HER's ``future``
+    relabelling rewards, the share whose goal lies farther than ``threshold`` from where the block
+    started, when the episodes that moved it weigh ``w`` (``moved_probabilities``, ``her_relabel``)."""
+    ag, length, moved = np.asarray(ag), np.asarray(length), np.asarray(moved, bool)
+    E = len(length)
+    out = {}
+    for w in MOVED_WEIGHTS:
+        rng = np.random.default_rng(seed)
+        ep = rng.choice(E, size=draws, p=moved_probabilities(length, moved, w))
+        t = np.floor(rng.random(draws) * length[ep]).astype(np.int64)
+        goal, reward = her_relabel(ag, length, ep, t, rng, threshold)
+        away = np.linalg.norm(goal - ag[ep, 0], axis=-1) > threshold
+        out[w] = float(away[reward == 1].mean()) if (reward == 1).any() else 0.0
+    return out
+
+
+@falls_back_to(moved_shares)
+def check_moved_prediction(predict, ag, length, moved, threshold: float, tolerance: float = 0.1) -> None:
+    """``predict()`` returns {1: share, 10: share}: the learner's guess, before measuring, of the
+    share of rewarded relabelled transitions whose goal lies away from the block's start at
+    ``moved_weight`` 1 and 10; checked against ``moved_shares`` on the notebook's buffer (each within
+    ``tolerance``, and the right way round)."""
+    want = moved_shares(ag, length, moved, threshold)
+    with _without("esm_lite.exercises.moved_shares"):
+        yours = predict()
+    assert isinstance(yours, dict) and set(yours) == set(want), \
+        f"return a dict with the keys {list(want)} (the moved_weight), each a share between 0 and 1"
+    for w, value in yours.items():
+        assert np.isscalar(value) and 0.0 <= float(value) <= 1.0, \
+            f"moved_weight {w}: {value!r} is not a share between 0 and 1 (write 30 % as 0.3)"
+    assert abs(float(yours[1]) - want[1]) <= tolerance, \
+        (f"moved_weight 1 is plain HER: section 3's printout gives the share of rewarded goals AT the block's "
+         f"start, and the rest are away (you said {float(yours[1]):.2f})")
+    if want[10] > want[1]:
+        assert float(yours[10]) > float(yours[1]), \
+            "the weighting draws the moved episodes' transitions 10 times as often, and only they hold goals away from the start"
+    assert abs(float(yours[10]) - want[10]) <= tolerance, \
+        (f"moved_weight 10: {float(yours[10]):.2f} is more than {tolerance} from the measurement. The weighting multiplies "
+         "the draws of a moved episode's transitions by 10: its rewards away from the start AND its rewards at the start "
+         "(the block sits still until the gripper hits it); the share does not grow 10-fold, since the others' "
+         "rewards still count")

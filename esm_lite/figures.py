@@ -8,6 +8,7 @@ MPLBACKEND=Agg), so figures also show inline in a notebook.
 """
 from __future__ import annotations
 
+import csv
 import json
 import re
 import textwrap
@@ -486,6 +487,96 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
                  f"of {seeds_text(curves)}, each seed averaged over its last 5,000 env steps", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def omega_selection(info: dict, task: str, start, margin: float = 0.6):
+    """Notebook 03's picture of one OMEGA selection (``OMEGASelector.inspect``'s ``info``): the
+    maze zoomed to the achieved-goal candidates and the start ``start`` (x, y), with axes in the
+    maze's units, the log density of the achieved goals behind them, the candidates whose Q from
+    the start clears the cutoff (achievable) and OMEGA's pick; a circle of radius 1 around S
+    gives the scale."""
+    cands, q, pick = info["candidates"][0], info["q"][0], info["picks"][0]
+    fig, ax = plt.subplots(figsize=(5.4, 4.6))
+    draw_maze(ax, task)
+    pts = np.vstack([cands, np.asarray(start)[None]])
+    low, high = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    ax.set_xlim(low[0], high[0])
+    ax.set_ylim(low[1], high[1])
+    for label in ax.texts:
+        label.set_clip_on(True)  # G outside the zoomed view is not drawn
+    xs, ys = np.meshgrid(np.linspace(*ax.get_xlim(), 120), np.linspace(*ax.get_ylim(), 120))
+    log_p = info["density"].log_density(np.stack([xs.ravel(), ys.ravel()], 1)).reshape(xs.shape)
+    log_p = np.ma.masked_less(log_p, log_p.max() - 12)  # far from every achieved goal the density plunges: not drawn
+    cs = ax.contourf(xs, ys, log_p, levels=20, cmap="magma", alpha=0.55)
+    fig.colorbar(cs, ax=ax, fraction=0.046, label="log density of achieved goals")
+    ok = q >= info["cutoff"]
+    ax.scatter(*cands[~ok].T, s=10, c="0.5", label="Q below the cutoff")
+    ax.scatter(*cands[ok].T, s=10, c="tab:cyan", label="achievable")
+    ax.scatter(*cands[pick], s=150, marker="*", c="tab:green", edgecolors="k", label="OMEGA's pick", zorder=4)
+    ax.scatter(*np.asarray(start), s=90, marker="P", c="w", edgecolors="k", label="start S", zorder=4)
+    ax.add_patch(plt.Circle(tuple(np.asarray(start)), 1.0, fill=False, ls="--", color="k", lw=0.8))
+    ax.plot([], [], ls="--", color="k", lw=0.8, label="1 unit from S")
+    ticks = np.arange(np.ceil(low[0]), high[0], 0.5), np.arange(np.ceil(low[1]), high[1], 0.5)
+    ax.set_xticks(ticks[0])
+    ax.set_yticks(ticks[1])
+    ax.set(xlabel="x (maze units; a corridor cell is 1 wide)", ylabel="y")
+    ax.legend(loc="lower left", fontsize=7)
+    ax.set_title(f"one OMEGA selection: {ok.sum()} of {len(q)} candidates achievable", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10):
+    """Notebook 04's look at ESM on push from the stored runs (``data/fig2/TASK/successor-esm``):
+    left, the effective rank of Psi and the median cosine similarity F per seed over env steps
+    (progress.csv psi_rank, psi_F_p50); right, per selector on the successor critic, the share of
+    the behaviour goals (rollouts.csv, after ``warmup`` episodes) that a rollout reached, and the
+    share that lie below the table (z < 0.40 m: a block knocked to the floor). Returns the figure
+    and {method: (reached, below) per seed}."""
+    folder = Path(data) / "fig2" / task
+    seeds = sorted((folder / "successor-esm").glob("seed*/progress.csv"))
+    if not seeds:
+        raise FileNotFoundError(f"no ESM runs under {folder / 'successor-esm'}")
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.0))
+    twin = left.twinx()
+    for n, path in enumerate(seeds):
+        rows = list(csv.DictReader(open(path)))
+        x = np.array([float(r["env_steps"]) for r in rows])
+        left.plot(x, [float(r["psi_rank"]) for r in rows], color="tab:blue", lw=1, alpha=0.8,
+                  label="effective rank of Psi" if n == 0 else None)
+        twin.plot(x, [float(r["psi_F_p50"]) for r in rows], color="tab:orange", lw=1, alpha=0.8,
+                  label="median F" if n == 0 else None)
+    left.set(xlabel="env steps", ylabel="effective rank of Psi (of 256 transitions)", ylim=(0, 4.5))
+    twin.set(ylabel="median cosine similarity F", ylim=(0.9, 1.005))
+    left.axhline(1, color="k", ls=":", lw=0.8)
+    left.legend(loc="upper right", fontsize=7)
+    twin.legend(loc="center right", fontsize=7)
+    left.set_title(f"ESM on {task}: psi of {len(seeds)} seeds (one line each)", fontsize=9)
+    shares = {}
+    for m in ("successor-her", "successor-achieved", "successor-omega", "successor-esm"):
+        per_seed = []
+        for path in sorted((folder / m).glob("seed*/rollouts.csv")):
+            rows = [r for r in csv.DictReader(open(path)) if int(r["episode"]) >= warmup]
+            if rows:
+                per_seed.append((float(np.mean([float(r["reached"]) for r in rows])),
+                                 float(np.mean([float(r["bg_2"]) < 0.40 for r in rows]))))
+        if per_seed:
+            shares[m] = per_seed
+    for i, (m, per_seed) in enumerate(shares.items()):
+        look = style(m)
+        for j, (what, offset) in enumerate((("reached", -0.18), ("below the table", 0.18))):
+            values = [s[j] for s in per_seed]
+            right.bar(i + offset, np.median(values), width=0.34, color=look["color"], alpha=0.9 if j == 0 else 0.45,
+                      edgecolor="k", hatch=None if j == 0 else "//")
+            right.scatter(np.full(len(values), i + offset), values, s=10, c="k", zorder=3)
+    right.set_xticks(range(len(shares)), [style(m)["label"] for m in shares], fontsize=8)
+    right.bar([], [], color="0.6", edgecolor="k", label="reached by its rollout")
+    right.bar([], [], color="0.6", alpha=0.45, hatch="//", edgecolor="k", label="below the table (block on the floor)")
+    right.legend(fontsize=7, loc="upper left")
+    right.set(ylabel="share of behaviour goals (median bar, dots: seeds)", ylim=(0, 1))
+    right.set_title(f"behaviour goals after the warm-up, whole runs ({task})", fontsize=9)
+    fig.tight_layout()
+    return fig, shares
 
 
 def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-collapse"):

@@ -341,7 +341,7 @@ def test_her_relabel_check():
 
 
 def test_moved_probabilities_check():
-    exercises.check_moved_probabilities(solution("04", "my_moved_probabilities"))
+    exercises.check_moved_probabilities(lambda length, moved, w: (m := np.asarray(length, float) * np.where(moved, w, 1.0)) / m.sum())
     mass = lambda length, moved, w: length * np.where(moved, w, 1.0)  # noqa: E731
     for wrong in (lambda length, moved, w: np.where(moved, w, 1.0) / np.where(moved, w, 1.0).sum(),  # per episode
                   lambda length, moved, w: mass(length, moved, w),                                    # not normalised
@@ -352,8 +352,42 @@ def test_moved_probabilities_check():
         fails(exercises.check_moved_probabilities, wrong)
 
 
+def push_like_buffer(E=40, T=50, moved_every=8, seed=0):
+    """Achieved goals of a push-like buffer: the block sits still, except in every ``moved_every``-th
+    episode, where the gripper hits it at a random step and it slides away."""
+    rng = np.random.default_rng(seed)
+    ag = np.tile(rng.uniform(1.2, 1.4, (E, 1, 3)), (1, T + 1, 1))
+    for e in range(0, E, moved_every):
+        hit = int(rng.integers(5, T - 10))
+        ag[e, hit:, 0] += np.linspace(0, 0.2, T + 1 - hit)
+    length = np.full(E, T)
+    return ag, length, np.arange(E) % moved_every == 0
+
+
+def test_moved_prediction_check():
+    ag, length, moved = push_like_buffer()
+    share = exercises.moved_shares(ag, length, moved, 0.05)
+    assert 0 < share[1] < share[10] < 1
+    namespace = {"AWAY_AT_1": share[1]}
+    cell = next(c for c in nbformat.read(next(p for p in editions.sources() if p.name.startswith("04")), as_version=4).cells
+                if "def my_moved_prediction(" in c.source)
+    exec(cell.source, namespace)
+    exercises.check_moved_prediction(namespace["my_moved_prediction"], ag, length, moved, 0.05)
+    assert exercises.check_moved_prediction.fallback is exercises.moved_shares
+    s1 = share[1]
+    for wrong in (lambda: {1: 100 * s1, 10: 100 * share[10]},            # percentages
+                  lambda: {1: s1, 10: s1},                                # the weighting changes nothing
+                  lambda: {1: s1, 10: min(1.0, 10 * s1)},                 # ten times the share
+                  lambda: {1: 1 - s1, 10: share[10]},                     # the share AT the start
+                  lambda: {1: s1, 10: 1.0},                               # every reward now away
+                  lambda: {10: share[10]},                                # a key missing
+                  lambda: exercises.moved_shares(ag, length, moved, 0.05)):  # measured, not predicted
+        fails(exercises.check_moved_prediction, wrong, ag, length, moved, 0.05)
+
+
 FALLBACKS_03_04 = {"check_eq6_goals": "eq6_goals", "check_omega_pick": "omega_pick",
-                   "check_her_relabel": "her_relabel", "check_moved_probabilities": "moved_probabilities"}
+                   "check_her_relabel": "her_relabel", "check_moved_probabilities": "moved_probabilities",
+                   "check_moved_prediction": "moved_shares"}
 
 
 def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
@@ -379,7 +413,7 @@ def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
                                             ("01", "my_first_reach_scores"),
                                             ("02", "my_bootstrap_target"), ("02", "my_raw_heads_prediction"),
                                             ("03", "my_eq6_goals"), ("03", "my_omega_pick"),
-                                            ("04", "my_her_relabel"), ("04", "my_moved_probabilities")])
+                                            ("04", "my_her_relabel"), ("04", "my_moved_prediction")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
     fn = stub(notebook, name)
     assert editions.BEGIN not in inspect_source(notebook, name, student=True)
@@ -387,7 +421,7 @@ def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys
     with pytest.raises(NotImplementedError):
         fn(*args)
     reference = object()
-    assert exercises.attempt("Exercise", lambda f: f(*args), fn, reference) is reference
+    assert exercises.attempt("Exercise", lambda f: f(*args), fn, reference=reference) is reference
     assert "not attempted" in capsys.readouterr().out
 
 

@@ -389,3 +389,42 @@ def test_push_exploration_draws_every_selector_on_the_successor_critic_to_a_comm
     assert omega.get_ydata()[-1] == pytest.approx(0.5)
     with pytest.raises(FileNotFoundError):
         push_exploration(data=tmp_path / "none")
+
+
+def test_push_esm_draws_psi_per_seed_and_the_share_of_goals_reached_and_below_the_table(tmp_path):
+    from esm_lite.figures import push_esm
+    for name in ("successor-her", "successor-esm"):
+        for seed in range(2):
+            folder = tmp_path / "fig2" / "fetch-push" / name / f"seed{seed}"
+            folder.mkdir(parents=True)
+            with open(folder / "progress.csv", "w", newline="") as fh:
+                fh.write("epoch,env_steps,psi_rank,psi_F_p50\n1,1000,3.0,0.99\n2,2000,1.1,1.0\n")
+            with open(folder / "rollouts.csv", "w", newline="") as fh:  # 2 warm-up episodes, then 4 selected goals
+                fh.write("episode,epoch,length,reached,bg_0,bg_1,bg_2\n")
+                for e, (reached, z) in enumerate([(0, 0.42), (0, 0.42), (1, 0.42), (0, 0.025), (0, 0.42), (0, 0.42)]):
+                    fh.write(f"{e},1,50,{reached},1.3,0.7,{z if name == 'successor-esm' else 0.42}\n")
+    fig, shares = push_esm(data=tmp_path, warmup=2)
+    assert list(shares) == ["successor-her", "successor-esm"]
+    assert shares["successor-esm"] == [(0.25, 0.25), (0.25, 0.25)] and shares["successor-her"][0] == (0.25, 0.0)
+    left = fig.axes[0]
+    assert len(left.get_lines()) == 2 + 1  # psi_rank per seed and the dotted rank 1 (F is on the twin axis)
+    with pytest.raises(FileNotFoundError):
+        push_esm(data=tmp_path / "none")
+
+
+def test_omega_selection_zooms_to_the_candidates_and_the_start(tmp_path):
+    from esm_lite.figures import omega_selection
+
+    class Density:
+        def log_density(self, points):
+            return -np.sum(points ** 2, axis=1)
+
+    cands = np.array([[0.5, -1.5], [0.8, -1.8], [1.0, -1.6]])
+    info = dict(candidates=cands[None], q=np.array([[0.1, 0.5, 0.9]]), picks=[1], cutoff=0.4, density=Density())
+    fig = omega_selection(info, "point-smaze", start=np.array([1.0, -2.0]))
+    ax = fig.axes[0]
+    assert ax.get_xlim()[0] <= 0.5 and ax.get_xlim()[1] >= 1.0 and ax.get_ylim()[0] <= -2.0
+    assert "x" in ax.get_xlabel() and ax.get_ylabel() == "y"
+    labels = ax.get_legend_handles_labels()[1]
+    assert "start S" in labels and "1 unit from S" in labels and "OMEGA's pick" in labels
+    assert "2 of 3 candidates achievable" in ax.get_title()
