@@ -549,8 +549,8 @@ def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10
     left.set(xlabel="env steps", ylabel="effective rank of Psi (of 256 transitions)", ylim=(0, 4.5))
     twin.set(ylabel="median cosine similarity F", ylim=(0.9, 1.005))
     left.axhline(1, color="k", ls=":", lw=0.8)
-    left.legend(loc="upper right", fontsize=7)
-    twin.legend(loc="center right", fontsize=7)
+    lines = left.get_legend_handles_labels(), twin.get_legend_handles_labels()
+    left.legend(lines[0][0] + lines[1][0], lines[0][1] + lines[1][1], loc="lower right", fontsize=7)
     left.set_title(f"ESM on {task}: psi of {len(seeds)} seeds (one line each)", fontsize=9)
     shares = {}
     for m in ("successor-her", "successor-achieved", "successor-omega", "successor-esm"):
@@ -569,12 +569,13 @@ def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10
             right.bar(i + offset, np.median(values), width=0.34, color=look["color"], alpha=0.9 if j == 0 else 0.45,
                       edgecolor="k", hatch=None if j == 0 else "//")
             right.scatter(np.full(len(values), i + offset), values, s=10, c="k", zorder=3)
-    right.set_xticks(range(len(shares)), [style(m)["label"] for m in shares], fontsize=8)
-    right.bar([], [], color="0.6", edgecolor="k", label="reached by its rollout")
-    right.bar([], [], color="0.6", alpha=0.45, hatch="//", edgecolor="k", label="below the table (block on the floor)")
-    right.legend(fontsize=7, loc="upper left")
+    right.set_xticks(range(len(shares)), [style(m)["label"].replace(" (successor)", "") for m in shares], fontsize=8)
+    from matplotlib.patches import Patch
+    right.legend(handles=[Patch(facecolor="0.6", edgecolor="k", label="reached by its rollout"),
+                          Patch(facecolor="0.6", alpha=0.45, hatch="//", edgecolor="k",
+                                label="below the table (block on the floor)")], fontsize=7, loc="upper left")
     right.set(ylabel="share of behaviour goals (median bar, dots: seeds)", ylim=(0, 1))
-    right.set_title(f"behaviour goals after the warm-up, whole runs ({task})", fontsize=9)
+    right.set_title(f"behaviour goals after the warm-up, whole runs ({task}, successor critic)", fontsize=9)
     fig.tight_layout()
     return fig, shares
 
