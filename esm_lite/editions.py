@@ -158,11 +158,18 @@ def _time(stamp: str) -> datetime:
     return datetime.fromisoformat(stamp.replace("Z", "+00:00"))
 
 
+def _section_name(heading: str) -> str:
+    """A heading as the timings line names it: 'Sec. 7 "The exploration experiment"' for "7. The
+    exploration experiment" (not a list number), the heading in quotes where it has no number."""
+    numbered = re.match(r"^(\d+)\.\s+(.+)$", heading)
+    return f'Sec. {numbered.group(1)} "{numbered.group(2)}"' if numbered else f'"{heading}"'
+
+
 def timings_markdown(nb, seconds: float, machine: str, busy: str = "") -> str:
     """The text of a notebook's ``timings`` cell, one or two lines: its measured compute time at
     teaching scale on ``machine`` and the sections that take more than 0.1 min of it; ``busy``
     says what else ran on the machine (the times are then an upper bound)."""
-    slow = [f"{heading} ({s / 60:.1f} min)" for heading, s in section_times(nb) if round(s / 60, 1) > 0.1]
+    slow = [f"{_section_name(heading)} ({s / 60:.1f} min)" for heading, s in section_times(nb) if round(s / 60, 1) > 0.1]
     where = (f"the sections that take more than 0.1 min: {'; '.join(slow)}" if slow
              else "no section takes more than 0.1 min")
     return (f"**Compute at teaching scale:** about {seconds / 60:.1f} min on {machine} (measured by "

@@ -20,7 +20,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 01 | greedy diverse set U (Alg. 2 line 6) | ``check_select_diverse`` | ``matching.select_diverse`` |
 | 01 | Eq. (6) with the first-reach value | ``check_first_reach_scores`` | ``tabular.first_reach_scores`` |
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
-| 02 | predict, then verify: the critic with raw heads | ``check_raw_heads_prediction`` | ``raw_heads_outcome`` (stored runs) |
+| 02 | measure the heads: psi's and phi's norms and Q's range, raw against unit heads | ``check_head_stats`` | ``head_stats`` |
 | 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
 | 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
@@ -114,7 +114,7 @@ def check_td_sr_update(update) -> None:
                 update(yours, s, s_next, gamma, alpha)
             assert not np.array_equal(yours, M), "M is unchanged: update the row M[s] in place (M[s] += ...)"
             _same(yours, want, f"M after the update of ({s}, {s_next}), gamma {gamma}, alpha {alpha}: "
-                               "the target is e_s + gamma M(s'), and only row s moves")
+                               "only row s moves, towards what the Bellman identity's row s says with the sampled s'")
 
 
 @falls_back_to(matching.select_diverse)
@@ -203,8 +203,8 @@ def check_bootstrap_target(target_fn, obs_dim: int = 10, goal_dim: int = 3, act_
                                            "esm_lite.agent.DDPG.target_q"):
                 yours = torch.as_tensor(target_fn(agent, batch, phi_state)).numpy()
             _same(yours, want,
-                  f"target ({phi_state} reading): r + gamma (1 - r) psi_targ(s', a')^T phi_targ(x', g) with the TARGET nets, "
-                  "a' = pi_targ(s', g), clipped to [0, 1]; x' is the state after the one phi sees at (s, a)", atol=1e-5)
+                  f"target ({phi_state} reading): which nets does a TD target use, what ends a first-reach episode, what "
+                  "range has the value, and which state does phi see one step later?", atol=1e-5)
 
 
 RAW_HEADS_RUNS = "successor-her_unit_features=0"
@@ -215,7 +215,7 @@ def raw_heads_outcome(folder=None) -> dict:
     """What the stored raw-heads runs (3 seeds of 5,000 env steps) show at their last epoch, median
     over seeds: whether Q = psi^T phi leaves [0, 1] (a mean squared TD error above 1 says so, since a
     target y and a Q both in [0, 1] differ by at most 1), whether the critic loss falls below 0.01,
-    and whether test success reaches 0.9."""
+    and whether test success reaches 0.9. Notebook 02 prints it beside the learner's prediction."""
     from .figures import DATA, load_curves
 
     folder = DATA / "benchmarks" / "critics" / "fetch-reach" if folder is None else folder
@@ -225,21 +225,53 @@ def raw_heads_outcome(folder=None) -> dict:
             "test success reaches 0.9": success >= 0.9}
 
 
-@falls_back_to(raw_heads_outcome)
-def check_raw_heads_prediction(predict) -> None:
-    """``predict()`` returns the learner's prediction for the raw-heads critic, a dict with the keys
-    of ``raw_heads_outcome``, each True or False; checked against the stored runs."""
-    want = raw_heads_outcome()
-    with _without("esm_lite.exercises.raw_heads_outcome", "esm_lite.figures.load_curves"):
-        yours = predict()  # a prediction, not a look at the stored runs
-    assert isinstance(yours, dict) and set(yours) == set(want), \
-        f"return a dict with exactly the keys {list(want)}, each True or False"
-    for key, value in yours.items():
-        assert isinstance(value, (bool, np.bool_)), f"{key!r}: {value!r} is not True or False"
-    wrong = [key for key in want if bool(yours[key]) != want[key]]
-    assert not wrong, (f"the stored raw-heads runs disagree with your prediction on {wrong}: look at the figure "
-                       "below, then ask what holds the scale of psi^T phi when nothing normalises the heads "
-                       "(the target y is clipped to [0, 1])")
+def compare_prediction(prediction: dict, outcome: dict) -> None:
+    """Print a prediction beside the outcome, key by key (never raises: a prediction is not graded)."""
+    for key, value in outcome.items():
+        guess = prediction.get(key) if isinstance(prediction, dict) else None
+        said = "not recorded" if guess is None else str(bool(guess))
+        verdict = "" if guess is None else ("  (as predicted)" if bool(guess) == value else "  (not as predicted)")
+        print(f"{key:30s} predicted {said:12s} stored runs {value}{verdict}")
+
+
+def head_stats(agent, batch) -> dict:
+    """Notebook 02's exercise 1, the package's way: on the batch's (s, a, g), with phi seeing the
+    current state s, the mean norm of psi(s, a) and of phi(s, g) over the batch (each row's
+    Euclidean norm, then the mean) and the smallest and largest Q = psi^T phi, of the ONLINE critic."""
+    with torch.no_grad():
+        obs, goal = agent.inputs(batch["obs"], batch["goal"])
+        psi = agent.critic.psi(obs, agent.tensor(batch["action"]))
+        phi = agent.critic.phi(obs, goal)
+        q = (psi * phi).sum(dim=-1)
+    return {"psi norm": psi.norm(dim=-1).mean().item(), "phi norm": phi.norm(dim=-1).mean().item(),
+            "Q min": q.min().item(), "Q max": q.max().item()}
+
+
+HEAD_STATS_KEYS = ("psi norm", "phi norm", "Q min", "Q max")
+
+
+@falls_back_to(head_stats)
+def check_head_stats(measure, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
+    """``measure(agent, batch)`` returns the dict of ``head_stats`` (mean head norms, Q's range) for
+    toy successor agents with raw and with unit heads, before and after a few updates."""
+    for unit, updates, seed in ((0, 0, 3), (0, 5, 6), (1, 0, 8)):
+        torch.manual_seed(seed)
+        agent = toy_agent(obs_dim, goal_dim, act_dim, unit_features=unit)
+        for u in range(updates):
+            agent.update(*[random_batch(100 * seed + 10 * u + j, obs_dim, goal_dim, act_dim)
+                           for j in range(agent.batches_per_update)])
+        batch = random_batch(seed, obs_dim, goal_dim, act_dim)
+        want = head_stats(agent, batch)
+        with torch.no_grad(), _without("esm_lite.exercises.head_stats"):
+            yours = measure(agent, batch)
+        assert isinstance(yours, dict) and set(yours) == set(HEAD_STATS_KEYS), \
+            f"return a dict with exactly the keys {list(HEAD_STATS_KEYS)}"
+        for key in HEAD_STATS_KEYS:
+            value = float(torch.as_tensor(yours[key]))
+            assert np.isclose(value, want[key], atol=1e-4), (
+                f"{key} ({'unit' if unit else 'raw'} heads, after {updates} updates): {value:.4f}, expected "
+                f"{want[key]:.4f}. Which network is the critic being trained, what do its nets take as input, "
+                "and over which axis is the norm of one feature vector taken?")
 
 
 # ----- notebook 03 ----------------------------------------------------------------

@@ -16,6 +16,9 @@ from esm_lite.tabular import (MAPS, GridWorld, _check_gamma, goal_features, gree
 
 METHODS = ("her", "achieved", "omega", "esm")
 """The behaviour-goal selectors of Sec. V-B, in the order the figures use."""
+VARIANTS = ("esm-first",)
+"""Selectors outside the paper's comparison: ``esm-first`` is ESM with Eq. (6) scored by the
+first-reach goal value (notebook 01, Exercise 3) instead of the every-visit occupancy psi."""
 
 
 @dataclass(frozen=True)
@@ -192,10 +195,13 @@ def success_probability(env: GridWorld, Q_g, goal: int, horizon: int) -> float:
 
 
 def esm_behavior_goals(psi: np.ndarray, buffer: ReplayBuffer, settings: ExplorationSettings,
-                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                       rng: np.random.Generator, first_reach: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Alg. 2 on tabular successor features: (the k_g behaviour goals, the states of U).
 
-    phi(s', g) is the one-hot goal feature e_g, so psi_i^T phi(s'_i, g) = psi(s_i, a_i)[g].
+    phi(s', g) is the one-hot goal feature e_g, so psi_i^T phi(s'_i, g) = psi(s_i, a_i)[g], the
+    every-visit occupancy. With ``first_reach`` each score is the first-reach value instead,
+    Q(s, a, g) = (psi(s, a, g) - 1(s = g)) / (gamma M(g, g)) (``tabular.first_reach_scores``), with
+    M(g, g) the mean of psi(g, ., g) over the actions, at least 1 (the visit at time 0).
     """
     e, t = buffer.sample(settings.n, rng)
     s, a = buffer.states[e, t], buffer.actions[e, t]
@@ -203,6 +209,10 @@ def esm_behavior_goals(psi: np.ndarray, buffer: ReplayBuffer, settings: Explorat
     U = matching.select_diverse(matching.similarity_matrix(psi_B), settings.k)
     candidates = np.unique(buffer.achieved_goals(settings.n_g, rng))
     scores = matching.goal_scores_from_weights(psi_B[U], goal_features(psi.shape[-1], candidates))
+    if first_reach:
+        returns = settings.sr_gamma * np.maximum(psi[candidates, :, candidates].mean(axis=1), 1.0)  # gamma M(g, g)
+        at_goal = (s[U][:, None] == candidates[None, :]).sum(axis=0)                           # sum_i 1(s_i = g)
+        scores = (scores - at_goal) / returns
     chosen = matching.select_goals(scores, min(settings.k_g, len(candidates)))
     return candidates[chosen], s[U]
 
@@ -253,19 +263,20 @@ def rollout(env: GridWorld, Q: np.ndarray, goal: int, settings: ExplorationSetti
 
 def run_exploration(settings: ExplorationSettings, method: str, seed: int) -> ExplorationResult:
     """One run of goal-conditioned Q-learning with HER whose behaviour goals come from ``method``."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+    if method not in METHODS + VARIANTS:
+        raise ValueError(f"unknown method {method!r}; choose one of {METHODS + VARIANTS}")
     rng = np.random.default_rng(seed)
     env = gridworld(settings.maze, settings.slip)
     S, A = env.n_states, env.n_actions
     Q = np.zeros((S, S, A))
-    psi = np.zeros((S, A, S)) if method == "esm" else None
+    esm = method in ("esm", "esm-first")
+    psi = np.zeros((S, A, S)) if esm else None
     buffer = ReplayBuffer(settings.episodes, settings.horizon)
     behavior_goals, U_states = np.full(settings.k_g, env.goal), None
     goals_log, reached_log, steps, test, behavior = [], [], [], [], []
     for episode in range(settings.episodes):
-        if method == "esm" and buffer.size * settings.horizon >= settings.n and episode % settings.select_every == 0:
-            behavior_goals, U_states = esm_behavior_goals(psi, buffer, settings, rng)
+        if esm and buffer.size * settings.horizon >= settings.n and episode % settings.select_every == 0:
+            behavior_goals, U_states = esm_behavior_goals(psi, buffer, settings, rng, method == "esm-first")
         if method == "her" or buffer.size == 0:
             goal = env.goal
         elif method == "achieved":

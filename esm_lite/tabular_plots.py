@@ -6,12 +6,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from esm_lite.methods import style
-from esm_lite.exploration import METHODS, curve_summary
+from esm_lite.exploration import METHODS, VARIANTS, curve_summary
 from esm_lite.tabular import GridWorld
 
-METHOD_COLORS = {m: style(m)["color"] for m in METHODS}
+METHOD_COLORS = {**{m: style(m)["color"] for m in METHODS}, "esm-first": "tab:brown"}
 """One colour per behaviour-goal selector: the registry's (esm_lite.methods), as in every figure."""
-METHOD_MARKERS = dict(zip(METHODS, "osD^"))
+METHOD_MARKERS = dict(zip(METHODS + VARIANTS, "osD^v"))
 """A marker per selector, so that curves lying on top of each other stay visible."""
 WALL = "#8c8c8c"
 """Walls are mid grey with hatching: distinct from the low end of every colour map used here."""
@@ -19,9 +19,10 @@ OUTLINE = [path_effects.withStroke(linewidth=2.5, foreground="black")]
 """White text with a black outline reads on any cell colour."""
 
 
-def _draw_grid(ax, env: GridWorld, values, title: str, cmap: str = "viridis", colorbar: bool = True):
+def _draw_grid(ax, env: GridWorld, values, title: str, cmap: str = "viridis", colorbar: bool = True,
+               label: str = ""):
     """A per-state vector on the map (walls grey and hatched), with the start and goal marked,
-    and a colour bar unless ``colorbar`` is False."""
+    and a colour bar (titled ``label``) unless ``colorbar`` is False."""
     colormap = plt.get_cmap(cmap).copy()
     colormap.set_bad(WALL)
     grid = env.to_grid(values)
@@ -29,12 +30,12 @@ def _draw_grid(ax, env: GridWorld, values, title: str, cmap: str = "viridis", co
     walls = np.argwhere(~np.isfinite(grid))
     for row, col in walls:
         ax.add_patch(plt.Rectangle((col - 0.5, row - 0.5), 1, 1, facecolor=WALL, edgecolor="0.3", hatch="///", lw=0))
-    for state, label in ((env.start, "S"), (env.goal, "G")):
+    for state, letter in ((env.start, "S"), (env.goal, "G")):
         row, col = env.cells[state]
-        ax.text(col, row, label, ha="center", va="center", color="white", fontweight="bold", path_effects=OUTLINE,
+        ax.text(col, row, letter, ha="center", va="center", color="white", fontweight="bold", path_effects=OUTLINE,
                 zorder=5)
     if colorbar:
-        ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.03)
+        ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.03, label=label)
     ax.set_title(title, fontsize=9)
     ax.set_xticks([])
     ax.set_yticks([])
@@ -101,28 +102,39 @@ def plot_goal_values(env: GridWorld, value_maps, titles):
     return fig
 
 
-def plot_similarity(F, U, order=None, groups=None):
-    """F as a heatmap with the rows and columns of U outlined. ``order`` sorts the transitions
-    (e.g. by room, then by position) so that the blocks show; ``groups`` (one label per
-    transition, in the original order) draws a line between consecutive groups."""
+def plot_similarity(F, U, order=None, groups=None, group_name: str = "room"):
+    """F as a heatmap; the rows and columns of U outlined in red and ticked U1, U2, ... in selection
+    order. ``order`` sorts the transitions (e.g. by room, then by position) so that the blocks
+    show; ``groups`` (one integer label per transition, in the original order) draws a white line
+    between consecutive groups and names each block "{group_name} {label + 1}" on the top axis."""
     F = np.asarray(F)
     order = np.arange(len(F)) if order is None else np.asarray(order)
     where = np.argsort(order)  # original index -> position in the sorted picture
-    fig, ax = plt.subplots(figsize=(4.4, 3.8))
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
     image = ax.imshow(F[np.ix_(order, order)], cmap="viridis", vmin=min(0.0, F.min()), vmax=1.0)
-    for u in np.asarray(U):
-        ax.axhline(where[u], color="red", lw=0.6, alpha=0.7)
-        ax.axvline(where[u], color="red", lw=0.6, alpha=0.7)
+    U = np.asarray(U)
+    for u in U:
+        ax.add_patch(plt.Rectangle((-0.5, where[u] - 0.5), len(F), 1, fill=False, edgecolor="red", lw=1.0))
+        ax.add_patch(plt.Rectangle((where[u] - 0.5, -0.5), 1, len(F), fill=False, edgecolor="red", lw=1.0))
+    ticks = np.argsort(where[U])
+    ax.set_yticks(where[U][ticks], [f"U{i + 1}" for i in ticks], fontsize=7, color="red")
+    ax.set_xticks([])
     if groups is not None:
         sorted_groups = np.asarray(groups)[order]
-        for edge in np.flatnonzero(sorted_groups[1:] != sorted_groups[:-1]) + 0.5:
-            ax.axhline(edge, color="white", lw=1.2)
-            ax.axvline(edge, color="white", lw=1.2)
-    sorted_by = "" if groups is None else ", sorted by room (white lines)"
-    ax.set_title(f"F = normalised $\\Psi\\Psi^T$ (n = {len(F)}){sorted_by}; U in red", fontsize=8)
-    ax.set_xlabel("transition j")
-    ax.set_ylabel("transition i")
-    fig.colorbar(image, ax=ax, fraction=0.046)
+        edges = np.flatnonzero(sorted_groups[1:] != sorted_groups[:-1]) + 0.5
+        for edge in edges:
+            ax.axhline(edge, color="white", lw=1.5)
+            ax.axvline(edge, color="white", lw=1.5)
+        bounds = np.concatenate([[-0.5], edges, [len(F) - 0.5]])
+        top = ax.secondary_xaxis("top")
+        top.set_xticks((bounds[:-1] + bounds[1:]) / 2,
+                       [f"{group_name} {int(sorted_groups[int(np.ceil(b))]) + 1}" for b in bounds[:-1]], fontsize=8)
+        top.tick_params(length=0)
+    sorted_by = "" if groups is None else f", sorted by {group_name}"
+    ax.set_title(f"F = normalised $\\Psi\\Psi^T$ (n = {len(F)}){sorted_by}; U outlined in red", fontsize=8)
+    ax.set_xlabel("transition j (same order)")
+    ax.set_ylabel("transition i (ticks: the members of U)")
+    fig.colorbar(image, ax=ax, fraction=0.046, label="cosine similarity $F_{ij}$")
     fig.tight_layout()
     return fig
 
@@ -141,24 +153,26 @@ def plot_selections(env: GridWorld, sampled_states, U_states, panels):
     fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.4), squeeze=False)
     sampled = env.cells[np.asarray(sampled_states)]
     for ax, (goal_states, scores, title) in zip(axes[0], panels):
-        _draw_grid(ax, env, scores, title, cmap="Greens")
+        _draw_grid(ax, env, scores, title, cmap="Greens", label="score")
         ax.plot(sampled[:, 1], sampled[:, 0], "k.", markersize=4, label="sampled states", zorder=2)
-        goals = env.cells[np.asarray(goal_states)]  # the stars sit a third of a cell up-right, under U's numbers
-        ax.plot(goals[:, 1] + 0.3, goals[:, 0] - 0.3, "*", color="gold", markeredgecolor="k", markersize=12,
+        goals = env.cells[np.asarray(goal_states)]  # stars in the lower-right corner of their cells,
+        ax.plot(goals[:, 1] + 0.28, goals[:, 0] + 0.28, "*", color="gold", markeredgecolor="k", markersize=9,
                 label="behaviour goals", zorder=3)
-        for order, s in enumerate(U_states, start=1):
+        for order, s in enumerate(U_states, start=1):  # U's numbers in the upper-left, clear of S, G and the stars
             row, col = env.cells[s]
-            ax.text(col, row, str(order), ha="center", va="center", color="red", fontsize=8, fontweight="bold",
-                    path_effects=[path_effects.withStroke(linewidth=2, foreground="white")], zorder=4)
+            ax.text(col - 0.22, row - 0.22, str(order), ha="center", va="center", color="red", fontsize=7,
+                    fontweight="bold", path_effects=[path_effects.withStroke(linewidth=2, foreground="white")], zorder=6)
         ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
     fig.tight_layout()
     return fig
 
 
-def plot_curves(results: dict, key: str = "test_success", ylabel: str = "test success (desired goal)"):
-    """Fig. 2 (key="test_success") or Fig. 4 (key="behavior_success") style: median and 25th-75th band."""
+def plot_curves(results: dict, key: str = "test_success", ylabel: str = "test success (desired goal)",
+                title: str | None = None):
+    """Fig. 2 (key="test_success") or Fig. 4 (key="behavior_success") style: median and 25th-75th band;
+    ``title`` goes above the seeds line."""
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
-    for i, method in enumerate([m for m in METHODS if m in results]):
+    for i, method in enumerate([m for m in METHODS + VARIANTS if m in results]):
         summary = curve_summary(results[method], key)
         color = METHOD_COLORS[method]
         # thinner lines and their markers on top: medians that coincide stay visible
@@ -169,7 +183,8 @@ def plot_curves(results: dict, key: str = "test_success", ylabel: str = "test su
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
     ax.set_ylim(-0.03, 1.03)
-    ax.set_title(f"median and 25th-75th percentile over {n_seeds} seeds", fontsize=9)
+    band = f"median and 25th-75th percentile over {n_seeds} seeds"
+    ax.set_title(band if title is None else f"{title}\n{band}", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
@@ -180,7 +195,7 @@ def plot_goal_distance(results: dict, env: GridWorld, window: int = 10):
     dist = env.shortest_path_lengths(env.start)
     fig, ax = plt.subplots(figsize=(5.2, 3.2))
     kernel = np.ones(window) / window
-    for method in [m for m in METHODS if m in results]:
+    for method in [m for m in METHODS + VARIANTS if m in results]:
         per_seed = np.stack([np.convolve(dist[r.behavior_goals], kernel, mode="valid") for r in results[method]])
         ax.plot(np.arange(window, per_seed.shape[1] + window), np.median(per_seed, axis=0),
                 color=METHOD_COLORS[method], label=method.upper(), marker=METHOD_MARKERS[method],

@@ -151,24 +151,46 @@ def test_bootstrap_target_check():
         fails(exercises.check_bootstrap_target, bootstrap_variant(**wrong))
 
 
-def test_raw_heads_prediction_check():
-    exercises.check_raw_heads_prediction(solution("02", "my_raw_heads_prediction"))
+def head_stats_variant(batch_axis=False, raw_inputs=False, target=False, policy_action=False, phi_next=False,
+                       total=False):
+    def measure(agent, batch):
+        with torch.no_grad():
+            if raw_inputs:
+                obs, goal = agent.tensor(batch["obs"]), agent.tensor(batch["goal"])
+            else:
+                obs, goal = agent.inputs(batch["obs"], batch["goal"])
+            critic = agent.critic_target if target else agent.critic
+            action = agent.actor(obs, goal) if policy_action else agent.tensor(batch["action"])
+            x = agent.tensor(agent.obs_norm.normalize(batch["next_obs"])) if phi_next else obs
+            psi, phi = critic.psi(obs, action), critic.phi(x, goal)
+            q = (psi * phi).sum(-1)
+            norm = lambda t: t.norm(dim=0 if batch_axis else -1)  # noqa: E731
+            pool = (lambda t: norm(t).sum()) if total else (lambda t: norm(t).mean())  # noqa: E731
+            return {"psi norm": pool(psi).item(), "phi norm": pool(phi).item(), "Q min": q.min().item(),
+                    "Q max": q.max().item()}
+    return measure
+
+
+def test_head_stats_check():
+    exercises.check_head_stats(solution("02", "my_head_stats"))
+    exercises.check_head_stats(head_stats_variant())  # the variant machinery itself is right
+    for wrong in (dict(batch_axis=True), dict(raw_inputs=True), dict(target=True), dict(policy_action=True),
+                  dict(phi_next=True), dict(total=True)):
+        fails(exercises.check_head_stats, head_stats_variant(**wrong))
+    fails(exercises.check_head_stats, lambda agent, batch: list(exercises.head_stats(agent, batch).values()))
+
+
+def test_raw_heads_prediction_is_printed_not_graded(capsys):
     truth = exercises.raw_heads_outcome()
     assert truth == {"Q leaves [0, 1]": True, "critic loss falls below 0.01": False, "test success reaches 0.9": False}
-    unit_heads = {"Q leaves [0, 1]": False, "critic loss falls below 0.01": True, "test success reaches 0.9": True}
-    for wrong in (lambda: unit_heads,                                       # "nothing changes": the unit-heads outcome
-                  lambda: {**truth, "Q leaves [0, 1]": False},              # the clipped target keeps Q in [0, 1]
-                  lambda: {**truth, "test success reaches 0.9": True},      # a large loss, but it still learns
-                  lambda: {k: v for k, v in truth.items() if k != "Q leaves [0, 1]"},  # a key missing
-                  lambda: {k: int(v) for k, v in truth.items()},            # 0/1 instead of True/False
-                  lambda: list(truth.values()),
-                  exercises.raw_heads_outcome):                             # the stored answer, handed back
-        fails(exercises.check_raw_heads_prediction, wrong)
+    exercises.compare_prediction({"Q leaves [0, 1]": False, "critic loss falls below 0.01": None}, truth)
+    out = capsys.readouterr().out
+    assert "not as predicted" in out and "not recorded" in out and out.count("\n") == 3
 
 
 FALLBACKS_01_02 = {"check_td_sr_update": "td_sr_update", "check_select_diverse": "select_diverse",
                    "check_first_reach_scores": "first_reach_scores", "check_bootstrap_target": "bootstrap_target",
-                   "check_raw_heads_prediction": "raw_heads_outcome"}
+                   "check_head_stats": "head_stats"}
 
 
 def test_a_stub_gets_the_checks_fallback_and_no_check_cell_of_01_02_names_it():
@@ -295,8 +317,8 @@ def test_omega_pick_check(maze_agent_and_buffer, uvfa_maze_agent):
     (exercises.check_select_diverse, lambda F, k, first: exercises.matching.select_diverse(F, k, first=first)),
     (exercises.check_first_reach_scores, lambda *a: exercises.tabular.first_reach_scores(*a)),
     (exercises.check_bootstrap_target, lambda agent, batch, phi_state: agent.td_target(batch)),
-    (exercises.check_raw_heads_prediction, lambda: exercises.raw_heads_outcome()),
-], ids=["td", "select", "first-reach", "target", "raw-heads"])
+    (exercises.check_head_stats, lambda agent, batch: exercises.head_stats(agent, batch)),
+], ids=["td", "select", "first-reach", "target", "head-stats"])
 def test_a_stub_that_calls_the_package_is_refused(check, reference):
     with pytest.raises(AssertionError, match="switches off"):
         check(reference)
@@ -411,7 +433,7 @@ def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
 
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
                                             ("01", "my_first_reach_scores"),
-                                            ("02", "my_bootstrap_target"), ("02", "my_raw_heads_prediction"),
+                                            ("02", "my_bootstrap_target"), ("02", "my_head_stats"),
                                             ("03", "my_eq6_goals"), ("03", "my_omega_pick"),
                                             ("04", "my_her_relabel"), ("04", "my_moved_prediction")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):

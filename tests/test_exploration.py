@@ -67,3 +67,32 @@ def test_bad_settings_are_refused(change, message):
 def test_unknown_method_is_refused():
     with pytest.raises(ValueError, match="unknown method"):
         exploration.run_exploration(TINY_SETTINGS, "random", seed=0)
+
+
+def test_esm_first_scores_goals_by_the_first_reach_value():
+    """ESM-FIRST's Eq. (6) is tabular.first_reach_scores where psi is the exact SR of a uniform policy."""
+    settings = replace(TINY_SETTINGS, sr_gamma=0.8)
+    env = tabular.gridworld(settings.maze)
+    pi = tabular.uniform_policy(env)
+    psi = tabular.state_action_sr(env, pi, settings.sr_gamma)
+    M = tabular.successor_representation(tabular.policy_transition_matrix(env, pi), settings.sr_gamma)
+    buffer = exploration.ReplayBuffer(4, settings.horizon)
+    walk = np.random.default_rng(0)
+    for _ in range(4):
+        states, actions, _ = exploration.rollout(env, np.zeros((env.n_states, env.n_states, 4)), env.goal,
+                                                 replace(settings, epsilon=1.0), walk)
+        buffer.add(states, actions, env.goal)
+    for first_reach in (False, True):
+        goals, U_states = exploration.esm_behavior_goals(psi, buffer, settings, np.random.default_rng(5), first_reach)
+        rng = np.random.default_rng(5)  # the same draws again, by hand
+        e, t = buffer.sample(settings.n, rng)
+        s, a = buffer.states[e, t], buffer.actions[e, t]
+        from esm_lite import matching
+        U = matching.select_diverse(matching.similarity_matrix(psi[s, a]), settings.k)
+        candidates = np.unique(buffer.achieved_goals(settings.n_g, rng))
+        scores = (tabular.first_reach_scores(psi, M, s[U], a[U], candidates, settings.sr_gamma) if first_reach
+                  else psi[s[U], a[U]][:, candidates].sum(axis=0))
+        np.testing.assert_array_equal(U_states, s[U])
+        np.testing.assert_array_equal(goals, candidates[matching.select_goals(scores, settings.k_g)])
+    first = exploration.run_exploration(TINY_SETTINGS, "esm-first", seed=3)
+    assert len(first.U_states) == TINY_SETTINGS.k and first.psi is not None
