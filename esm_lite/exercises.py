@@ -24,7 +24,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
 | 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
-| 04 | the minibatch share of moved episodes | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
+| (04) | the minibatch share of moved episodes (an exercise before the prediction below took its place) | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
 | 04 | predict, then measure: rewarded goals away from the block's start under ``moved_weight`` | ``check_moved_prediction`` | ``moved_shares`` |
 """
 from __future__ import annotations
