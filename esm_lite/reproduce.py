@@ -88,7 +88,9 @@ class Reproduction:
     """Another name whose runs this figure draws (its default --out is that name's)."""
 
 
-FIG2_QUICK = Scale(seeds=(0, 1, 2), steps=15_000, note="quick: seeds 0-2 of 0-9, 15,000 of 30,000 env steps per run")
+# measured (docs/results/fig2.md): this cut does not separate the methods; no cut within 30 min does
+FIG2_QUICK = Scale(seeds=(0, 1, 2), steps=15_000, note="quick: seeds 0-2 of 0-9, 15,000 of 30,000 env steps per run; "
+                   "too few seeds and steps to separate the methods")
 # OMEGA's rollouts move the block more than HER's from 10,000 env steps on (seed 0: 26 % against 1 % in 10-20k)
 PUSH_QUICK = Scale(seeds=(0,), steps=18_000, folders=("fig2/fetch-push/successor-her", "fig2/fetch-push/successor-omega"),
                    note="quick: HER and OMEGA on the successor critic, seed 0 of 0-2, 18,000 env steps per run")
