@@ -113,9 +113,10 @@ class SuccessorCritic(nn.Module):
 
     The decomposition is not unique (psi * c, phi / c give the same Q; Sec. V-B), and the
     raw inner product diverged under TD here (fetch-reach, lr 1e-3: the critic loss grew to
-    10-50 within 1,500 updates, with or without gradient clipping). With
-    ``unit_features`` both heads are projected onto the unit sphere, so Q is a cosine in
-    [-1, 1] and the scale freedom is gone.
+    10-50 within 1,500 updates, with or without gradient clipping; the cause is not
+    established: a plausible one is that a step of one head moves Q in proportion to the other
+    head's norm, which grows). With ``unit_features`` (this package's addition, not the
+    paper's) both heads are projected onto the unit sphere, so Q is a cosine in [-1, 1].
     """
 
     def __init__(self, obs_dim, goal_dim, act_dim, hidden, layers, dim, max_action=1.0,
