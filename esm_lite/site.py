@@ -9,7 +9,8 @@ and so does every other Markdown file or notebook they link to. Files they link 
 unchanged in the site, with ``.md`` and ``.ipynb`` read as ``.html``. A link to a folder, which a
 static site cannot show, is kept as its text. ``check`` lists every link or image of the built
 site that points at nothing; ``build`` refuses to finish with one. Markdown is rendered by mistune
-and notebooks by nbconvert's HTML export (both pinned in environment.txt).
+and notebooks by nbconvert's HTML export (both pinned in environment.txt); the notebooks' formulas are typeset
+by MathJax, which nbconvert's pages load from its CDN, so offline they show as LaTeX source.
 """
 from __future__ import annotations
 
