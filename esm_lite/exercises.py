@@ -25,7 +25,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
 | (04) | the minibatch share of moved episodes (an exercise before the prediction below took its place) | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
-| 04 | predict, then measure: rewarded goals away from the block's start under ``moved_weight`` | ``check_moved_prediction`` | ``moved_shares`` |
+| 04 | predict, then measure: rewarded goals away from the block's start under ``moved_weight`` 10 and 30 | ``check_moved_prediction`` | ``moved_shares`` |
 """
 from __future__ import annotations
 
@@ -292,8 +292,9 @@ def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int
         with _without("esm_lite.goals.eq6_scores", "esm_lite.goals.successor_matching", "esm_lite.exercises.eq6_goals",
                       "esm_lite.matching.goal_scores", "esm_lite.matching.select_goals"):
             scores, chosen = solution(agent, phi_states, psi_U, candidates, kg)
-        _same(scores, want, f"Eq. (6) scores of {n_g} candidates: sum over i in U of psi_i . phi(s_i, g_j), "
-                            "phi on normalised inputs", atol=1e-4)
+        _same(scores, want, f"Eq. (6) scores of {n_g} candidates. Hint: on the successor critic a value is a product "
+                            "of the two heads; which transitions' values does Eq. (6) add up, which state does phi read "
+                            "for each, and are phi's inputs normalised as in training?", atol=1e-4)
         assert np.array_equal(np.asarray(chosen), want_chosen), \
             f"goals {np.asarray(chosen).tolist()}, expected {want_chosen.tolist()}: the k_g HIGHEST scores, best first"
 
@@ -421,18 +422,19 @@ def check_moved_probabilities(probabilities) -> None:
                            "of a moved episode weighs moved_weight")
 
 
-MOVED_WEIGHTS = (1, 10)
-"""The two ``moved_weight`` settings of notebook 04's prediction."""
+MOVED_WEIGHTS = (10, 30)
+"""The two ``moved_weight`` settings of notebook 04's prediction (w = 1, plain HER, the notebook measures)."""
 
 
-def moved_shares(ag, length, moved, threshold: float, draws: int = 20_000, seed: int = 0) -> dict:
-    """{w: share} for w in MOVED_WEIGHTS: of the minibatch transitions that HER's ``future``
+def moved_shares(ag, length, moved, threshold: float, draws: int = 20_000, seed: int = 0,
+                 weights=MOVED_WEIGHTS) -> dict:
+    """{w: share} for w in ``weights``: of the minibatch transitions that HER's ``future``
     relabelling rewards, the share whose goal lies farther than ``threshold`` from where the block
     started, when the episodes that moved it weigh ``w`` (``moved_probabilities``, ``her_relabel``)."""
     ag, length, moved = np.asarray(ag), np.asarray(length), np.asarray(moved, bool)
     E = len(length)
     out = {}
-    for w in MOVED_WEIGHTS:
+    for w in weights:
         rng = np.random.default_rng(seed)
         ep = rng.choice(E, size=draws, p=moved_probabilities(length, moved, w))
         t = np.floor(rng.random(draws) * length[ep]).astype(np.int64)
@@ -443,10 +445,10 @@ def moved_shares(ag, length, moved, threshold: float, draws: int = 20_000, seed:
 
 
 @falls_back_to(moved_shares)
-def check_moved_prediction(predict, ag, length, moved, threshold: float, tolerance: float = 0.1) -> None:
-    """``predict()`` returns {1: share, 10: share}: the learner's guess, before measuring, of the
+def check_moved_prediction(predict, ag, length, moved, threshold: float, tolerance: float = 0.05) -> None:
+    """``predict()`` returns {10: share, 30: share}: the learner's guess, before measuring, of the
     share of rewarded relabelled transitions whose goal lies away from the block's start at
-    ``moved_weight`` 1 and 10; checked against ``moved_shares`` on the notebook's buffer (each within
+    ``moved_weight`` 10 and 30; checked against ``moved_shares`` on the notebook's buffer (each within
     ``tolerance``, and the right way round)."""
     want = moved_shares(ag, length, moved, threshold)
     with _without("esm_lite.exercises.moved_shares"):
@@ -456,14 +458,12 @@ def check_moved_prediction(predict, ag, length, moved, threshold: float, toleran
     for w, value in yours.items():
         assert np.isscalar(value) and 0.0 <= float(value) <= 1.0, \
             f"moved_weight {w}: {value!r} is not a share between 0 and 1 (write 30 % as 0.3)"
-    assert abs(float(yours[1]) - want[1]) <= tolerance, \
-        (f"moved_weight 1 is plain HER: section 3's printout gives the share of rewarded goals AT the block's "
-         f"start, and the rest are away (you said {float(yours[1]):.2f})")
-    if want[10] > want[1]:
-        assert float(yours[10]) > float(yours[1]), \
-            "the weighting draws the moved episodes' transitions 10 times as often, and only they hold goals away from the start"
-    assert abs(float(yours[10]) - want[10]) <= tolerance, \
-        (f"moved_weight 10: {float(yours[10]):.2f} is more than {tolerance} from the measurement. The weighting multiplies "
-         "the draws of a moved episode's transitions by 10: its rewards away from the start AND its rewards at the start "
-         "(the block sits still until the gripper hits it); the share does not grow 10-fold, since the others' "
-         "rewards still count")
+    low, high = MOVED_WEIGHTS
+    if want[high] > want[low]:
+        assert float(yours[high]) > float(yours[low]), \
+            "hint: does a heavier weight on the moved episodes raise or lower the share away from the start?"
+    for w in MOVED_WEIGHTS:
+        assert abs(float(yours[w]) - want[w]) <= tolerance, \
+            (f"moved_weight {w}: {float(yours[w]):.2f} is more than {tolerance} from the measurement. Hint: first work "
+             "out what share of the minibatch transitions comes from the moved episodes once they weigh w (section 2 "
+             "gives their share at w = 1); then ask whether every reward in those episodes lies away from the start")

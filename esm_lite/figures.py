@@ -526,13 +526,14 @@ def omega_selection(info: dict, task: str, start, margin: float = 0.6):
     return fig
 
 
-def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10):
+def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10, until: int = 80_000):
     """Notebook 04's look at ESM on push from the stored runs (``data/fig2/TASK/successor-esm``):
     left, the effective rank of Psi and the median cosine similarity F per seed over env steps
     (progress.csv psi_rank, psi_F_p50); right, per selector on the successor critic, the share of
     the behaviour goals (rollouts.csv, after ``warmup`` episodes) that a rollout reached, and the
-    share that lie below the table (z < 0.40 m: a block knocked to the floor). Returns the figure
-    and {method: (reached, below) per seed}."""
+    share that lie below the table (z < 0.40 m: a block knocked to the floor), over the rollouts
+    that end within the first ``until`` env steps (the budget every run holds; the HER runs go on
+    to 150,000). Returns the figure and {method: (reached, below) per seed}."""
     folder = Path(data) / "fig2" / task
     seeds = sorted((folder / "successor-esm").glob("seed*/progress.csv"))
     if not seeds:
@@ -540,13 +541,13 @@ def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.0))
     twin = left.twinx()
     for n, path in enumerate(seeds):
-        rows = list(csv.DictReader(open(path)))
+        rows = [r for r in csv.DictReader(open(path)) if float(r["env_steps"]) <= until]
         x = np.array([float(r["env_steps"]) for r in rows])
-        left.plot(x, [float(r["psi_rank"]) for r in rows], color="tab:blue", lw=1, alpha=0.8,
-                  label="effective rank of Psi" if n == 0 else None)
-        twin.plot(x, [float(r["psi_F_p50"]) for r in rows], color="tab:orange", lw=1, alpha=0.8,
+        left.plot(x, [float(r["psi_rank"]) for r in rows], color="k", lw=1, alpha=0.8,
+                  label="effective rank of \u03a8" if n == 0 else None)
+        twin.plot(x, [float(r["psi_F_p50"]) for r in rows], color="0.55", lw=1, ls="--", alpha=0.9,
                   label="median F" if n == 0 else None)
-    left.set(xlabel="env steps", ylabel="effective rank of Psi (of 256 transitions)", ylim=(0, 4.5))
+    left.set(xlabel="env steps", ylabel="effective rank of \u03a8 (of 64 dimensions; 1 = one direction)", ylim=(0, 4.5))
     twin.set(ylabel="median cosine similarity F", ylim=(0.9, 1.005))
     left.axhline(1, color="k", ls=":", lw=0.8)
     lines = left.get_legend_handles_labels(), twin.get_legend_handles_labels()
@@ -556,7 +557,9 @@ def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10
     for m in ("successor-her", "successor-achieved", "successor-omega", "successor-esm"):
         per_seed = []
         for path in sorted((folder / m).glob("seed*/rollouts.csv")):
-            rows = [r for r in csv.DictReader(open(path)) if int(r["episode"]) >= warmup]
+            rows = list(csv.DictReader(open(path)))
+            steps = np.cumsum([int(r["length"]) for r in rows])
+            rows = [r for r, s in zip(rows, steps) if int(r["episode"]) >= warmup and s <= until]
             if rows:
                 per_seed.append((float(np.mean([float(r["reached"]) for r in rows])),
                                  float(np.mean([float(r["bg_2"]) < 0.40 for r in rows]))))
@@ -575,7 +578,7 @@ def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10
                           Patch(facecolor="0.6", alpha=0.45, hatch="//", edgecolor="k",
                                 label="below the table (block on the floor)")], fontsize=7, loc="upper left")
     right.set(ylabel="share of behaviour goals (median bar, dots: seeds)", ylim=(0, 1))
-    right.set_title(f"behaviour goals after the warm-up, whole runs ({task}, successor critic)", fontsize=9)
+    right.set_title(f"behaviour goals after the warm-up, first {until:,} env steps", fontsize=9)
     fig.tight_layout()
     return fig, shares
 

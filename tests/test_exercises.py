@@ -389,19 +389,28 @@ def push_like_buffer(E=40, T=50, moved_every=8, seed=0):
 def test_moved_prediction_check():
     ag, length, moved = push_like_buffer()
     share = exercises.moved_shares(ag, length, moved, 0.05)
-    assert 0 < share[1] < share[10] < 1
-    namespace = {"AWAY_AT_1": share[1]}
+    s1 = exercises.moved_shares(ag, length, moved, 0.05, weights=(1,))[1]
+    assert list(share) == [10, 30] and 0 < s1 < share[10] < share[30] < 1
+    draw = np.random.default_rng(1)  # section 3's w = 1 draws, as the notebook keeps them in SECTION_3
+    ep = draw.choice(len(length), size=20_000, p=exercises.moved_probabilities(length, moved, 1))
+    t = np.floor(draw.random(20_000) * length[ep]).astype(np.int64)
+    goal, reward = exercises.her_relabel(ag, length, ep, t, draw, 0.05)
+    away = np.linalg.norm(goal - ag[ep, 0], axis=-1) > 0.05
+    namespace = {"AWAY_AT_1": s1, "SECTION_3": dict(rewarded=reward == 1, away=away, in_moved=moved[ep]), "np": np}
     cell = next(c for c in nbformat.read(next(p for p in editions.sources() if p.name.startswith("04")), as_version=4).cells
                 if "def my_moved_prediction(" in c.source)
     exec(cell.source, namespace)
     exercises.check_moved_prediction(namespace["my_moved_prediction"], ag, length, moved, 0.05)
     assert exercises.check_moved_prediction.fallback is exercises.moved_shares
-    s1 = share[1]
-    for wrong in (lambda: {1: 100 * s1, 10: 100 * share[10]},            # percentages
-                  lambda: {1: s1, 10: s1},                                # the weighting changes nothing
-                  lambda: {1: s1, 10: min(1.0, 10 * s1)},                 # ten times the share
-                  lambda: {1: 1 - s1, 10: share[10]},                     # the share AT the start
-                  lambda: {1: s1, 10: 1.0},                               # every reward now away
+    odds = lambda w: w * s1 / (1 - s1) / (1 + w * s1 / (1 - s1))
+    for wrong in (lambda: {10: 100 * share[10], 30: 100 * share[30]},      # percentages
+                  lambda: {10: s1, 30: s1},                               # the weighting changes nothing
+                  lambda: {10: min(1.0, 10 * s1), 30: min(1.0, 30 * s1)},  # w times the share
+                  lambda: {10: odds(10), 30: odds(30)},                   # w times the odds: as if every reward of a moved episode lay away
+                  lambda: {10: 1 - s1, 30: 1 - s1},                       # the share AT the start
+                  lambda: {10: 1.0, 30: 1.0},                             # every reward now away
+                  lambda: {10: share[30], 30: share[10]},                 # the wrong way round
+                  lambda: {1: s1, 10: share[10]},                         # the old keys (w = 1 is given)
                   lambda: {10: share[10]},                                # a key missing
                   lambda: exercises.moved_shares(ag, length, moved, 0.05)):  # measured, not predicted
         fails(exercises.check_moved_prediction, wrong, ag, length, moved, 0.05)

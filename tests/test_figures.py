@@ -406,6 +406,8 @@ def test_push_esm_draws_psi_per_seed_and_the_share_of_goals_reached_and_below_th
     fig, shares = push_esm(data=tmp_path, warmup=2)
     assert list(shares) == ["successor-her", "successor-esm"]
     assert shares["successor-esm"] == [(0.25, 0.25), (0.25, 0.25)] and shares["successor-her"][0] == (0.25, 0.0)
+    _, cut = push_esm(data=tmp_path, warmup=2, until=200)  # the rollouts that end by 200 env steps: episodes 2 and 3
+    assert cut["successor-esm"] == [(0.5, 0.5), (0.5, 0.5)] and cut["successor-her"][0] == (0.5, 0.0)
     left = fig.axes[0]
     assert len(left.get_lines()) == 2 + 1  # psi_rank per seed and the dotted rank 1 (F is on the twin axis)
     with pytest.raises(FileNotFoundError):
