@@ -377,10 +377,11 @@ def check_her_relabel(relabel, draws: int = 3000) -> None:
             rewards.append(reward)
     j, r = np.stack(steps), np.stack(rewards)
     assert ((j >= t + 1) & (j <= length[ep])).all(), \
-        "a future goal is ag[j] with j in t+1 .. length: never ag[t] itself, and ag[length] (after the last action) is one"
+        ("some goals come from steps that are not 'later': which achieved goals come after step t, and is the last "
+         "one, after the episode's last action, among them?")
     want = (np.abs(j - (t + 1)) * step <= step).astype(float)  # the next achieved goal is ag[t + 1]
-    assert np.array_equal(r, want), ("rewards differ: r = 1 when |ag[t+1] - goal| <= threshold (the NEXT state's "
-                                     "achieved goal, and a goal exactly at the threshold counts), else 0")
+    assert np.array_equal(r, want), ("rewards differ: the reward judges the state the action led to: which achieved "
+                                     "goal is that? And does a goal exactly at the threshold count as achieved?")
     for b in range(len(ep)):
         counts = np.bincount(j[:, b] - t[b] - 1, minlength=length[ep[b]] - t[b])
         expected = draws / len(counts)
@@ -446,8 +447,8 @@ def moved_shares(ag, length, moved, threshold: float, draws: int = 20_000, seed:
 
 @falls_back_to(moved_shares)
 def check_moved_prediction(predict, ag, length, moved, threshold: float, tolerance: float = 0.05) -> None:
-    """``predict()`` returns {10: share, 30: share}: the learner's guess, before measuring, of the
-    share of rewarded relabelled transitions whose goal lies away from the block's start at
+    """``predict()`` returns {10: share, 30: share}: the learner's derivation, from the w = 1 draws,
+    of the share of rewarded relabelled transitions whose goal lies away from the block's start at
     ``moved_weight`` 10 and 30; checked against ``moved_shares`` on the notebook's buffer (each within
     ``tolerance``, and the right way round)."""
     want = moved_shares(ag, length, moved, threshold)
@@ -464,6 +465,7 @@ def check_moved_prediction(predict, ag, length, moved, threshold: float, toleran
             "hint: does a heavier weight on the moved episodes raise or lower the share away from the start?"
     for w in MOVED_WEIGHTS:
         assert abs(float(yours[w]) - want[w]) <= tolerance, \
-            (f"moved_weight {w}: {float(yours[w]):.2f} is more than {tolerance} from the measurement. Hint: first work "
-             "out what share of the minibatch transitions comes from the moved episodes once they weigh w (section 2 "
-             "gives their share at w = 1); then ask whether every reward in those episodes lies away from the start")
+            (f"moved_weight {w}: {float(yours[w]):.2f} is more than {tolerance} from the measurement. Hint: the weight "
+             "changes how often each transition is drawn, not its reward or its goal: how often does each of "
+             "SECTION_3's rewarded draws from a moved episode now count, and how often one from any other episode? "
+             "And do all the rewards of the moved episodes lie away from the start?")

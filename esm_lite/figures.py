@@ -460,8 +460,16 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
         curves = {m: c for m, c in curves_on_step_grid(folder, column).items()
                   if m.startswith("uvfa-") or m == "successor-esm"}
         plot_median_band(ax, curves, "success rate")
+        esm = style("successor-esm")["label"]
+        for line in ax.get_lines():  # ESM on top and a little thicker: where a baseline's median equals it, both show
+            if line.get_label().startswith(esm):
+                line.set_zorder(3)
+                line.set_linewidth(3)
+        ax.get_legend().remove()
         ax.set_title(f"{title}\n{task}, median and 25-75th percentile of {seeds_text(curves)}", fontsize=9)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8)  # one legend, both panels
     return fig
 
 
@@ -572,6 +580,8 @@ def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10
             right.bar(i + offset, np.median(values), width=0.34, color=look["color"], alpha=0.9 if j == 0 else 0.45,
                       edgecolor="k", hatch=None if j == 0 else "//")
             right.scatter(np.full(len(values), i + offset), values, s=10, c="k", zorder=3)
+            if np.median(values) == 0:  # a zero bar is invisible: say so
+                right.text(i + offset, 0.01, "0 %", ha="center", va="bottom", fontsize=7)
     right.set_xticks(range(len(shares)), [style(m)["label"].replace(" (successor)", "") for m in shares], fontsize=8)
     from matplotlib.patches import Patch
     right.legend(handles=[Patch(facecolor="0.6", edgecolor="k", label="reached by its rollout"),
