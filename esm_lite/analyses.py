@@ -140,16 +140,23 @@ def psi(folder: str | Path, methods=("successor-esm",)) -> str:
     folder = Path(folder)
     lines = [f"{folder}: psi at the end of each run, 256 transitions from its buffer (F off the diagonal)",
              f"{'method':16s} {'seed':6s} {'F 5%':>6s} {'F 50%':>6s} {'F 95%':>6s} {'eff. rank':>9s}"]
+    for method, run in _runs_with_checkpoints(folder, methods, lines):
+        _, agent, buffer = load_run(run)
+        x = psi_spread(agent, buffer)
+        lines.append(f"{method:16s} {run.name:6s} {x['F_p05']:6.2f} {x['F_p50']:6.2f} {x['F_p95']:6.2f} "
+                     f"{x['effective_rank']:9.2f}")
+    return "\n".join(lines)
+
+
+def _runs_with_checkpoints(folder: Path, methods, lines: list):
+    """(method, run folder) for every seed under ``folder/METHOD/`` with a checkpoint here; a
+    line in ``lines`` for each one without (checkpoints are not committed)."""
     for method in methods:
         for run in sorted((folder / method).glob("seed*")):
-            if not (run / "checkpoint.pt").exists():
+            if (run / "checkpoint.pt").exists():
+                yield method, run
+            else:
                 lines.append(f"{method:16s} {run.name:6s} (no checkpoint here: checkpoints are not committed)")
-                continue
-            _, agent, buffer = load_run(run)
-            x = psi_spread(agent, buffer)
-            lines.append(f"{method:16s} {run.name:6s} {x['F_p05']:6.2f} {x['F_p50']:6.2f} {x['F_p95']:6.2f} "
-                         f"{x['effective_rank']:9.2f}")
-    return "\n".join(lines)
 
 
 def where_u(folder: str | Path, methods=("successor-esm",), draws: int = 5) -> str:
@@ -168,24 +175,20 @@ def where_u(folder: str | Path, methods=("successor-esm",), draws: int = 5) -> s
     lines = [f"{task_of(folder)}: map cells from the start (goal cell: "
              f"{coverage.goal_distance}); medians over {draws} selections on each run's final buffer",
              f"{'method':16s} {'seed':6s} {'sampled':>8s} {'U':>6s} {'U at start':>10s} {'candidates':>10s} {'chosen':>7s}"]
-    for method in methods:
-        for run in sorted((folder / method).glob("seed*")):
-            if not (run / "checkpoint.pt").exists():
-                lines.append(f"{method:16s} {run.name:6s} (no checkpoint here: checkpoints are not committed)")
-                continue
-            config, agent, buffer = load_run(run)
-            parts = {"sampled": [], "U": [], "candidates": [], "chosen": []}
-            for d in range(draws):
-                x = successor_matching(buffer, agent, np.random.default_rng(d), config.n, config.k, config.n_g, config.k_g)
-                states = buffer.ag[x["ep"], x["t"]]
-                parts["sampled"].append(cells(states))
-                parts["U"].append(cells(states[x["U"]]))
-                parts["candidates"].append(cells(x["candidates"]))
-                parts["chosen"].append(cells(x["goals"]))
-            med = {k: float(np.median(np.concatenate(v))) for k, v in parts.items()}
-            at_start = float(np.mean(np.concatenate(parts["U"]) == 0))
-            lines.append(f"{method:16s} {run.name:6s} {med['sampled']:8.0f} {med['U']:6.0f} {at_start:10.0%} "
-                         f"{med['candidates']:10.0f} {med['chosen']:7.0f}")
+    for method, run in _runs_with_checkpoints(folder, methods, lines):
+        config, agent, buffer = load_run(run)
+        parts = {"sampled": [], "U": [], "candidates": [], "chosen": []}
+        for d in range(draws):
+            x = successor_matching(buffer, agent, np.random.default_rng(d), config.n, config.k, config.n_g, config.k_g)
+            states = buffer.ag[x["ep"], x["t"]]
+            parts["sampled"].append(cells(states))
+            parts["U"].append(cells(states[x["U"]]))
+            parts["candidates"].append(cells(x["candidates"]))
+            parts["chosen"].append(cells(x["goals"]))
+        med = {k: float(np.median(np.concatenate(v))) for k, v in parts.items()}
+        at_start = float(np.mean(np.concatenate(parts["U"]) == 0))
+        lines.append(f"{method:16s} {run.name:6s} {med['sampled']:8.0f} {med['U']:6.0f} {at_start:10.0%} "
+                     f"{med['candidates']:10.0f} {med['chosen']:7.0f}")
     return "\n".join(lines)
 
 
