@@ -21,11 +21,11 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 01 | Eq. (6) with the first-reach value | ``check_first_reach_scores`` | ``tabular.first_reach_scores`` |
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
 | 02 | measure the heads: psi's and phi's norms and Q's range, raw against unit heads | ``check_head_stats`` | ``head_stats`` |
-| 03 | Eq. (6) on the deep critic | ``check_eq6_goals`` | ``eq6_goals`` (``goals.eq6_scores``, ``matching.select_goals``) |
+| 03 | Eq. (6) from the deep critic's two heads (given as arrays, ``phi_pairs``) | ``check_eq6_goals`` | ``eq6_goals`` (``matching.goal_scores``, ``matching.select_goals``) |
 | 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
-| (04) | the minibatch share of moved episodes (an exercise before the prediction below took its place) | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
-| 04 | predict, then measure: rewarded goals away from the block's start under ``moved_weight`` 10 and 30 | ``check_moved_prediction`` | ``moved_shares`` |
+| (04) | the minibatch share of moved episodes (no exercise cell; the measurement after exercise 2 uses it) | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
+| 04 | derive, then measure: rewarded goals away from the block's start under ``moved_weight`` w, from the w = 1 draws | ``check_moved_share`` | ``moved_share`` (measured: ``moved_shares``) |
 """
 from __future__ import annotations
 
@@ -60,11 +60,24 @@ def _without(*targets: str):
         yield
 
 
-def eq6_goals(agent, phi_states, psi_U, candidates, k_g: int):
-    """Notebook 03's exercise 1, the package's way: Eq. (6) scores of the candidates
-    (``goals.eq6_scores``) and the indices of the k_g highest, best first (``matching.select_goals``)."""
-    scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
+def eq6_goals(psi_U, phi_UG, k_g: int):
+    """Notebook 03's exercise 1, the package's way: Eq. (6) scores of the candidates,
+    sum_{i in U} psi_i^T phi(s_i, g_j) (``matching.goal_scores``), and the indices of the k_g
+    highest, best first (``matching.select_goals``)."""
+    scores = matching.goal_scores(psi_U, phi_UG)
     return scores, matching.select_goals(scores, k_g)
+
+
+def phi_pairs(agent, buffer, ep, t, candidates) -> np.ndarray:
+    """phi(s_i, g_j) of the successor critic for every pair of a transition (ep[i], t[i]) of
+    ``buffer`` and a candidate goal, shape (k, n_g, d): the phi head on normalised inputs, reading
+    s_i or s'_i as the agent's ``phi_state`` says (the state Alg. 2's ``goals.eq6_scores`` gives it)."""
+    ep, t, candidates = np.asarray(ep), np.asarray(t), np.asarray(candidates)
+    obs = buffer.obs[ep, t + 1] if agent.settings.phi_state == "next" else buffer.obs[ep, t]
+    k, n_g = len(ep), len(candidates)
+    with torch.no_grad():
+        phi = agent.critic.phi(*agent.inputs(np.repeat(obs, n_g, axis=0), np.tile(candidates, (k, 1))))
+    return phi.cpu().numpy().reshape(k, n_g, -1)
 
 
 def falls_back_to(reference):
@@ -278,23 +291,27 @@ def check_head_stats(measure, obs_dim: int = 10, goal_dim: int = 3, act_dim: int
 
 @falls_back_to(eq6_goals)
 def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int = 1) -> None:
-    """``solution(agent, phi_states, psi_U, candidates, k_g)`` returns Eq. (6)'s scores (n_g,) and
-    the indices of the k_g highest, best first, on states and candidates from ``buffer``."""
+    """``solution(psi_U, phi_UG, k_g)`` returns Eq. (6)'s scores (n_g,) and the indices of the k_g
+    highest, best first: on made-up heads whose phi differs from one state of U to the next, then on
+    psi and phi of ``agent`` at transitions and candidates of ``buffer``."""
     rng = np.random.default_rng(seed)
+    cases = [(rng.normal(size=(5, 6)), rng.normal(size=(5, 30, 6)), 4)]  # phi(s_i, g_j) differs with i
     ep, t = buffer.sample_transitions(k, rng)
-    phi_states = buffer.obs[ep, t + 1] if agent.settings.phi_state == "next" else buffer.obs[ep, t]
     with torch.no_grad():
         o = agent.tensor(agent.obs_norm.normalize(buffer.obs[ep, t]))
         psi_U = agent.critic.psi(o, agent.tensor(buffer.actions[ep, t])).cpu().numpy()
     for n_g, kg in ((40, k_g), (12, 3), (8, 8)):
-        candidates = buffer.sample_achieved_goals(n_g, rng)
-        want, want_chosen = eq6_goals(agent, phi_states, psi_U, candidates, kg)
+        cases.append((psi_U, phi_pairs(agent, buffer, ep, t, buffer.sample_achieved_goals(n_g, rng)), kg))
+    for psi, phi, kg in cases:
+        want, want_chosen = eq6_goals(psi, phi, kg)
         with _without("esm_lite.goals.eq6_scores", "esm_lite.goals.successor_matching", "esm_lite.exercises.eq6_goals",
                       "esm_lite.matching.goal_scores", "esm_lite.matching.select_goals"):
-            scores, chosen = solution(agent, phi_states, psi_U, candidates, kg)
-        _same(scores, want, f"Eq. (6) scores of {n_g} candidates. Hint: on the successor critic a value is a product "
-                            "of the two heads; which transitions' values does Eq. (6) add up, which state does phi read "
-                            "for each, and are phi's inputs normalised as in training?", atol=1e-4)
+            out = solution(psi.copy(), phi.copy(), kg)
+        assert isinstance(out, tuple) and len(out) == 2, "return two arrays: the scores and the indices of the chosen goals"
+        scores, chosen = out
+        _same(scores, want, f"Eq. (6) scores of {phi.shape[1]} candidates (k = {len(psi)}). Hint: on the successor "
+                            "critic, Q(s_i, g_j, a_i) is a product of the two heads: which psi goes with which phi, and "
+                            "does Eq. (6) add up, average or take the best of U's values?", atol=1e-4)
         assert np.array_equal(np.asarray(chosen), want_chosen), \
             f"goals {np.asarray(chosen).tolist()}, expected {want_chosen.tolist()}: the k_g HIGHEST scores, best first"
 
@@ -424,7 +441,7 @@ def check_moved_probabilities(probabilities) -> None:
 
 
 MOVED_WEIGHTS = (10, 30)
-"""The two ``moved_weight`` settings of notebook 04's prediction (w = 1, plain HER, the notebook measures)."""
+"""The default ``moved_weight`` settings of ``moved_shares`` (w = 1 is plain HER)."""
 
 
 def moved_shares(ag, length, moved, threshold: float, draws: int = 20_000, seed: int = 0,
@@ -445,27 +462,53 @@ def moved_shares(ag, length, moved, threshold: float, draws: int = 20_000, seed:
     return out
 
 
-@falls_back_to(moved_shares)
-def check_moved_prediction(predict, ag, length, moved, threshold: float, tolerance: float = 0.05) -> None:
-    """``predict()`` returns {10: share, 30: share}: the learner's derivation, from the w = 1 draws,
-    of the share of rewarded relabelled transitions whose goal lies away from the block's start at
-    ``moved_weight`` 10 and 30; checked against ``moved_shares`` on the notebook's buffer (each within
-    ``tolerance``, and the right way round)."""
-    want = moved_shares(ag, length, moved, threshold)
-    with _without("esm_lite.exercises.moved_shares"):
-        yours = predict()
-    assert isinstance(yours, dict) and set(yours) == set(want), \
-        f"return a dict with the keys {list(want)} (the moved_weight), each a share between 0 and 1"
-    for w, value in yours.items():
-        assert np.isscalar(value) and 0.0 <= float(value) <= 1.0, \
-            f"moved_weight {w}: {value!r} is not a share between 0 and 1 (write 30 % as 0.3)"
-    low, high = MOVED_WEIGHTS
-    if want[high] > want[low]:
-        assert float(yours[high]) > float(yours[low]), \
-            "hint: does a heavier weight on the moved episodes raise or lower the share away from the start?"
-    for w in MOVED_WEIGHTS:
-        assert abs(float(yours[w]) - want[w]) <= tolerance, \
-            (f"moved_weight {w}: {float(yours[w]):.2f} is more than {tolerance} from the measurement. Hint: the weight "
-             "changes how often each transition is drawn, not its reward or its goal: how often does each of "
-             "SECTION_3's rewarded draws from a moved episode now count, and how often one from any other episode? "
-             "And do all the rewards of the moved episodes lie away from the start?")
+def moved_share(rewarded, away, in_moved, w: float) -> float:
+    """Notebook 04's exercise 2, the package's way: from draws made at ``moved_weight`` 1 (three
+    boolean arrays, one entry per drawn transition), the share of the rewarded ones whose goal lies
+    away from the block's start when every transition of a moved episode is drawn ``w`` times as
+    often: each draw of a moved episode stands for w draws, every other for one (importance weights)."""
+    rewarded, away, in_moved = (np.asarray(x, bool) for x in (rewarded, away, in_moved))
+    weight = _draw_weights(in_moved, w)
+    total = (weight * rewarded).sum()
+    return float((weight * (rewarded & away)).sum() / total) if total > 0 else 0.0
+
+
+def _draw_weights(in_moved, w: float) -> np.ndarray:
+    """How many draws at ``moved_weight`` w each draw at w = 1 stands for: w from a moved episode, else 1."""
+    return np.where(np.asarray(in_moved, bool), float(w), 1.0)
+
+
+def _made_up_draws(B: int, moved_share_of_draws: float, away_given_moved: float, reward_rate: float, seed: int):
+    """Draws at w = 1 as section 3 of notebook 04 keeps them: a goal away from the block's start only
+    in an episode that moved it (``goal_moved``), rewards at the start in every episode."""
+    rng = np.random.default_rng(seed)
+    in_moved = rng.random(B) < moved_share_of_draws
+    away = in_moved & (rng.random(B) < away_given_moved)
+    rewarded = np.where(away, rng.random(B) < 0.3, rng.random(B) < reward_rate)
+    return dict(rewarded=rewarded, away=away, in_moved=in_moved)
+
+
+@falls_back_to(moved_share)
+def check_moved_share(solution) -> None:
+    """``solution(rewarded, away, in_moved, w)`` returns the share, at ``moved_weight`` w, of the
+    rewarded relabelled transitions whose goal lies away from the block's start, derived from w = 1
+    draws; checked on made-up draws (moved episodes common or rare, with many or few goals away),
+    each weight exactly."""
+    cases = [(_made_up_draws(2000, 0.1, 0.3, 0.9, seed=0), (1, 3, 10, 30)),
+             (_made_up_draws(500, 0.4, 0.6, 0.5, seed=1), (2, 10)),
+             (_made_up_draws(800, 0.05, 0.9, 0.95, seed=2), (10, 0.5))]
+    for draws, weights in cases:
+        for w in weights:
+            want = moved_share(**draws, w=w)
+            with _without("esm_lite.exercises._draw_weights", "esm_lite.exercises.moved_shares"):
+                yours = solution(*(draws[key].copy() for key in ("rewarded", "away", "in_moved")), w)
+            one_number = isinstance(yours, (int, float, np.number)) or (isinstance(yours, np.ndarray) and yours.ndim == 0)
+            assert one_number, f"return one number, the share at moved_weight {w}: got {yours!r}"
+            assert 0.0 <= float(yours) <= 1.0, f"moved_weight {w}: {float(yours)!r} is not a share between 0 and 1 " \
+                                               "(write 30 % as 0.3)"
+            assert abs(float(yours) - want) <= 1e-6, (
+                f"moved_weight {w}, on made-up draws ({draws['in_moved'].mean():.0%} of them from moved episodes): "
+                f"{float(yours):.4f}, expected {want:.4f}. Hint: the weight changes how often each transition is "
+                "drawn, not its goal or its reward: how many draws does one draw from a moved episode now stand for, "
+                "and one from any other episode? Which draws belong in the share's denominator, and do all the "
+                "rewards of the moved episodes lie away from the start?")

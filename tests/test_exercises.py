@@ -236,27 +236,41 @@ def test_eq6_goals_check(maze_agent_and_buffer):
         exercises.check_eq6_goals(exercises.eq6_goals, agent, buffer)
     assert exercises.check_eq6_goals.fallback is exercises.eq6_goals
 
-    def lowest_first(agent, phi_states, psi_U, candidates, k_g):
-        scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
+    def scored(rule):
+        def eq6(psi_U, phi_UG, k_g):
+            scores = rule(np.asarray(psi_U), np.asarray(phi_UG))
+            return scores, np.argsort(-scores, kind="stable")[:k_g]
+        return eq6
+
+    def lowest_first(psi_U, phi_UG, k_g):
+        scores = np.einsum("id,ijd->j", psi_U, phi_UG)
         return scores, np.argsort(scores, kind="stable")[:k_g]
 
-    def raw_inputs(agent, phi_states, psi_U, candidates, k_g):  # phi on unnormalised observations and goals
-        k, n_g = len(psi_U), len(candidates)
-        with torch.no_grad():
-            phi = agent.critic.phi(agent.tensor(np.repeat(phi_states, n_g, 0)), agent.tensor(np.tile(candidates, (k, 1))))
-        scores = np.einsum("kd,kgd->g", psi_U, phi.numpy().reshape(k, n_g, -1))
-        return scores, np.argsort(-scores, kind="stable")[:k_g]
-
-    def one_short(agent, phi_states, psi_U, candidates, k_g):
-        scores = goals.eq6_scores(agent, phi_states, psi_U, candidates)
+    def one_short(psi_U, phi_UG, k_g):
+        scores = np.einsum("id,ijd->j", psi_U, phi_UG)
         return scores, np.argsort(-scores, kind="stable")[: k_g - 1]
 
-    def mean_over_first_state(agent, phi_states, psi_U, candidates, k_g):  # phi of the first member of U only
-        scores = len(psi_U) * goals.eq6_scores(agent, phi_states[:1], psi_U.mean(0, keepdims=True), candidates)
-        return scores, np.argsort(-scores, kind="stable")[:k_g]
+    def scores_only(psi_U, phi_UG, k_g):
+        return np.einsum("id,ijd->j", psi_U, phi_UG)
 
-    for wrong in (lowest_first, raw_inputs, one_short, mean_over_first_state):
+    for wrong in (lowest_first, one_short, scores_only,
+                  scored(lambda psi, phi: np.einsum("id,ijd->j", psi, phi) / len(psi)),      # the mean over U
+                  scored(lambda psi, phi: np.einsum("id,ijd->ij", psi, phi).max(axis=0)),  # the best member of U
+                  scored(lambda psi, phi: phi[0] @ psi.sum(axis=0)),                        # phi of U's first state only
+                  scored(lambda psi, phi: np.einsum("id,kjd->j", psi, phi)),                # every psi with every phi
+                  scored(lambda psi, phi: np.einsum("id,ijd->j", psi / np.linalg.norm(psi, axis=1, keepdims=True),
+                                                    phi))):                                 # psi normalised as for F
         fails(exercises.check_eq6_goals, wrong, agent, buffer)
+
+
+def test_eq6_goals_on_phi_pairs_is_alg2s_scoring(maze_agent_and_buffer):
+    agent, buffer = maze_agent_and_buffer
+    esm = goals.successor_matching(buffer, agent, np.random.default_rng(0), 32, 6, 20, 3)
+    U = esm["U"]
+    phi_UG = exercises.phi_pairs(agent, buffer, esm["ep"][U], esm["t"][U], esm["candidates"])
+    assert phi_UG.shape == (6, 20, agent.settings.successor_dim)
+    scores, chosen = exercises.eq6_goals(esm["psi"][U], phi_UG, 3)
+    assert np.allclose(scores, esm["scores"], atol=1e-5) and np.array_equal(chosen, esm["chosen"])
 
 
 @pytest.fixture(scope="module")
@@ -374,57 +388,63 @@ def test_moved_probabilities_check():
         fails(exercises.check_moved_probabilities, wrong)
 
 
-def push_like_buffer(E=40, T=50, moved_every=8, seed=0):
-    """Achieved goals of a push-like buffer: the block sits still, except in every ``moved_every``-th
-    episode, where the gripper hits it at a random step and it slides away."""
-    rng = np.random.default_rng(seed)
+def test_moved_share_check():
+    exercises.check_moved_share(solution("04", "my_moved_share"))
+    assert exercises.check_moved_share.fallback is exercises.moved_share
+    with pytest.raises(AssertionError, match="switches off"):
+        exercises.check_moved_share(exercises.moved_share)
+
+    def share(top, bottom, on_moved=True):
+        """A share from weighted sums: ``top`` and ``bottom`` pick the draws counted (r, a, m: rewarded,
+        away, in_moved); each draw weighs w where it came from a moved episode (else where not)."""
+        def fn(rewarded, away, in_moved, w):
+            r, a, m = (np.asarray(x, bool) for x in (rewarded, away, in_moved))
+            x = np.where(m == on_moved, w, 1.0)
+            return float((x * top(r, a, m)).sum() / (x * bottom(r, a, m)).sum())
+        return fn
+
+    right = share(lambda r, a, m: r & a, lambda r, a, m: r)
+    for wrong in (lambda *args: 100 * right(*args),                                   # a percentage
+                  lambda r, a, m, w: right(r, a, m, 1),                               # the weighting changes nothing
+                  lambda r, a, m, w: min(1.0, w * right(r, a, m, 1)),                 # w times the share
+                  lambda r, a, m, w: (w * (r & a).sum()) / (w * (r & a).sum() + (r & ~a).sum()),  # w times the odds: as if
+                                                                                      # every reward of a moved episode lay away
+                  lambda r, a, m, w: float(w * (r & a).sum() / r.sum()),              # only the numerator weighed
+                  share(lambda r, a, m: a, lambda r, a, m: np.ones_like(r)),          # every draw, not the rewarded ones
+                  share(lambda r, a, m: r & a, lambda r, a, m: r, on_moved=False),    # the other episodes weighed
+                  share(lambda r, a, m: r & ~a, lambda r, a, m: r),                   # the share AT the start
+                  lambda r, a, m, w: {w: right(r, a, m, w)}):                         # not one number
+        fails(exercises.check_moved_share, wrong)
+
+
+def test_moved_shares_measures_what_moved_share_derives():
+    rng = np.random.default_rng(0)  # a push-like buffer: the block sits still except in every 8th episode
+    E, T = 40, 50
     ag = np.tile(rng.uniform(1.2, 1.4, (E, 1, 3)), (1, T + 1, 1))
-    for e in range(0, E, moved_every):
+    for e in range(0, E, 8):
         hit = int(rng.integers(5, T - 10))
         ag[e, hit:, 0] += np.linspace(0, 0.2, T + 1 - hit)
-    length = np.full(E, T)
-    return ag, length, np.arange(E) % moved_every == 0
-
-
-def test_moved_prediction_check():
-    ag, length, moved = push_like_buffer()
-    share = exercises.moved_shares(ag, length, moved, 0.05)
-    s1 = exercises.moved_shares(ag, length, moved, 0.05, weights=(1,))[1]
-    assert list(share) == [10, 30] and 0 < s1 < share[10] < share[30] < 1
-    draw = np.random.default_rng(1)  # section 3's w = 1 draws, as the notebook keeps them in SECTION_3
-    ep = draw.choice(len(length), size=20_000, p=exercises.moved_probabilities(length, moved, 1))
-    t = np.floor(draw.random(20_000) * length[ep]).astype(np.int64)
+    length, moved = np.full(E, T), np.arange(E) % 8 == 0
+    measured = exercises.moved_shares(ag, length, moved, 0.05, draws=40_000, weights=(1, 10, 30))
+    draw = np.random.default_rng(1)
+    ep = draw.choice(E, size=40_000, p=exercises.moved_probabilities(length, moved, 1))
+    t = np.floor(draw.random(40_000) * length[ep]).astype(np.int64)
     goal, reward = exercises.her_relabel(ag, length, ep, t, draw, 0.05)
     away = np.linalg.norm(goal - ag[ep, 0], axis=-1) > 0.05
-    namespace = {"AWAY_AT_1": s1, "SECTION_3": dict(rewarded=reward == 1, away=away, in_moved=moved[ep]), "np": np}
-    cell = next(c for c in nbformat.read(next(p for p in editions.sources() if p.name.startswith("04")), as_version=4).cells
-                if "def my_moved_prediction(" in c.source)
-    exec(cell.source, namespace)
-    exercises.check_moved_prediction(namespace["my_moved_prediction"], ag, length, moved, 0.05)
-    assert exercises.check_moved_prediction.fallback is exercises.moved_shares
-    odds = lambda w: w * s1 / (1 - s1) / (1 + w * s1 / (1 - s1))
-    for wrong in (lambda: {10: 100 * share[10], 30: 100 * share[30]},      # percentages
-                  lambda: {10: s1, 30: s1},                               # the weighting changes nothing
-                  lambda: {10: min(1.0, 10 * s1), 30: min(1.0, 30 * s1)},  # w times the share
-                  lambda: {10: odds(10), 30: odds(30)},                   # w times the odds: as if every reward of a moved episode lay away
-                  lambda: {10: 1 - s1, 30: 1 - s1},                       # the share AT the start
-                  lambda: {10: 1.0, 30: 1.0},                             # every reward now away
-                  lambda: {10: share[30], 30: share[10]},                 # the wrong way round
-                  lambda: {1: s1, 10: share[10]},                         # the old keys (w = 1 is given)
-                  lambda: {10: share[10]},                                # a key missing
-                  lambda: exercises.moved_shares(ag, length, moved, 0.05)):  # measured, not predicted
-        fails(exercises.check_moved_prediction, wrong, ag, length, moved, 0.05)
+    assert 0 < measured[1] < measured[10] < measured[30] < 1
+    for w, value in measured.items():
+        assert abs(exercises.moved_share(reward == 1, away, moved[ep], w) - value) < 0.03
 
 
 FALLBACKS_03_04 = {"check_eq6_goals": "eq6_goals", "check_omega_pick": "omega_pick",
                    "check_her_relabel": "her_relabel", "check_moved_probabilities": "moved_probabilities",
-                   "check_moved_prediction": "moved_shares"}
+                   "check_moved_share": "moved_share"}
 
 
 def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
     for name, fallback in FALLBACKS_03_04.items():
         assert getattr(exercises, name).fallback is getattr(exercises, fallback)
-    solvers = set(FALLBACKS_03_04.values()) | {"eq6_scores", "successor_matching", "goal_scores", "select_goals",
+    solvers = set(FALLBACKS_03_04.values()) | {"eq6_scores", "successor_matching", "goal_scores", "select_goals", "moved_shares",
                                                "q_value", "lowest_density_achievable", "inspect", "future_steps",
                                                "sample_transitions", "sample"}
     for notebook in ("03", "04"):
@@ -444,7 +464,7 @@ def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
                                             ("01", "my_first_reach_scores"),
                                             ("02", "my_bootstrap_target"), ("02", "my_head_stats"),
                                             ("03", "my_eq6_goals"), ("03", "my_omega_pick"),
-                                            ("04", "my_her_relabel"), ("04", "my_moved_prediction")])
+                                            ("04", "my_her_relabel"), ("04", "my_moved_share")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
     fn = stub(notebook, name)
     assert editions.BEGIN not in inspect_source(notebook, name, student=True)
