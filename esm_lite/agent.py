@@ -54,6 +54,16 @@ from .matching import spread
 from .normalizer import Normalizer
 
 
+def scaled(x: torch.Tensor, factor: float) -> torch.Tensor:
+    """x * factor; x itself when factor is 1 (exactly the same numbers, one operation fewer)."""
+    return x if factor == 1.0 else x * factor
+
+
+def unscaled(x: torch.Tensor, factor: float) -> torch.Tensor:
+    """x / factor; x itself when factor is 1 (exactly the same numbers, one operation fewer)."""
+    return x if factor == 1.0 else x / factor
+
+
 def mlp(n_in: int, n_out: int, hidden: int, layers: int, layer_norm: bool = False) -> nn.Sequential:
     """``layers`` hidden ReLU layers of width ``hidden`` (each with a LayerNorm before its
     ReLU when ``layer_norm``), then a linear output."""
@@ -74,7 +84,7 @@ class Actor(nn.Module):
         self.max_action = max_action
 
     def forward(self, obs, goal):
-        return self.max_action * torch.tanh(self.net(torch.cat([obs, goal], dim=-1)))
+        return scaled(torch.tanh(self.net(torch.cat([obs, goal], dim=-1))), self.max_action)
 
 
 class UVFACritic(nn.Module):
@@ -90,7 +100,7 @@ class UVFACritic(nn.Module):
 
     def forward(self, obs, goal, action, phi_obs=None):
         """Q(s, g, a); ``phi_obs`` is ignored (it exists for the successor critic)."""
-        x = torch.cat([obs, goal, action / self.max_action], dim=-1)
+        x = torch.cat([obs, goal, unscaled(action, self.max_action)], dim=-1)
         q = self.net(x).squeeze(-1)
         return q if self.bound is None else self.bound * torch.sigmoid(q)
 
@@ -131,7 +141,7 @@ class SuccessorCritic(nn.Module):
 
     def psi(self, obs, action):
         """The successor feature psi(s, a) of Eq. (1), shape (B, d)."""
-        return self._head(self.psi_net(torch.cat([obs, action / self.max_action], dim=-1)))
+        return self._head(self.psi_net(torch.cat([obs, unscaled(action, self.max_action)], dim=-1)))
 
     def phi(self, obs, goal):
         """The goal-reaching feature phi(s, g), shape (B, d); phi(g) when it sees no state."""
@@ -140,6 +150,29 @@ class SuccessorCritic(nn.Module):
     def forward(self, obs, goal, action, phi_obs):
         """Q(s, g, a) = psi(s, a)^T phi(phi_obs, g), shape (B,)."""
         return (self.psi(obs, action) * self.phi(phi_obs, goal)).sum(-1)
+
+
+class Minibatch:
+    """A minibatch's tensors, each made once: its states normalised by the agent's observation
+    normaliser, its goals by the goal normaliser, the rest (actions, rewards) as they are. Within
+    ``DDPG.update`` one Minibatch per minibatch is shared by the target, the critic steps and the
+    actor step, which all see the same normalisers; it also keeps phi(s, g) from a psi step for the
+    phi step on the same minibatch (``DDPG.critic_loss``), which the psi step does not change."""
+
+    STATES = ("obs", "next_obs", "next2_obs", "n_obs")
+
+    def __init__(self, agent: "DDPG", batch: dict):
+        self.agent, self.batch, self.made, self.phi = agent, batch, {}, {}
+
+    def __getitem__(self, key: str) -> torch.Tensor:
+        if key not in self.made:
+            x = self.batch[key]
+            if key in self.STATES:
+                x = self.agent.obs_norm.normalize(x)
+            elif key == "goal":
+                x = self.agent.goal_norm.normalize(x)
+            self.made[key] = self.agent.tensor(x)
+        return self.made[key]
 
 
 def resolve_device(device: str) -> str:
@@ -213,18 +246,22 @@ class DDPG:
         for net in [self.actor, self.actor_target, self.critic_target, *critics,
                     *([self.critic2_target] if s.twin_q else [])]:
             net.to(self.device)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=s.actor_lr)
+        # Adam with its multi-tensor ("foreach") kernels: the same arithmetic as the per-tensor loop,
+        # in one call per step instead of one per tensor (torch picks them by itself only on GPUs)
+        adam = partial(torch.optim.Adam, foreach=True)
+        self.actor_opt = adam(self.actor.parameters(), lr=s.actor_lr)
         if self.successor and getattr(s, "successor_joint", 0):  # both blocks in one step
-            self.critic_opt = torch.optim.Adam([p for c in critics for p in c.parameters()], lr=s.critic_lr)
+            self.critic_opt = adam([p for c in critics for p in c.parameters()], lr=s.critic_lr)
         elif self.successor:  # one optimiser per block, so each step moves only its block
-            self.psi_opt = torch.optim.Adam(self.block_parameters("psi"), lr=s.critic_lr)
-            self.phi_opt = torch.optim.Adam(self.block_parameters("phi"), lr=s.critic_lr)
+            self.psi_opt = adam(self.block_parameters("psi"), lr=s.critic_lr)
+            self.phi_opt = adam(self.block_parameters("phi"), lr=s.critic_lr)
         elif getattr(s, "uvfa_groups", 1) == 2:  # the UVFA critic's two halves, as psi and phi
             self.groups = dict(zip(("lower", "upper"), self.critic.halves()))
-            self.lower_opt = torch.optim.Adam(self.groups["lower"], lr=s.critic_lr)
-            self.upper_opt = torch.optim.Adam(self.groups["upper"], lr=s.critic_lr)
+            self.lower_opt = adam(self.groups["lower"], lr=s.critic_lr)
+            self.upper_opt = adam(self.groups["upper"], lr=s.critic_lr)
         else:
-            self.critic_opt = torch.optim.Adam([p for c in critics for p in c.parameters()], lr=s.critic_lr)
+            self.critic_opt = adam([p for c in critics for p in c.parameters()], lr=s.critic_lr)
+        self.shared: dict = {}  # within update: id of each minibatch -> its Minibatch
 
     @property
     def optimizer_names(self) -> tuple:
@@ -296,13 +333,18 @@ class DDPG:
             return self.critic(o, g, a, o_phi).cpu().numpy()
 
     # ----- learning ---------------------------------------------------------------
+    def minibatch(self, batch: dict) -> Minibatch:
+        """``batch``'s tensors: within ``update`` the one Minibatch its steps share, else a new one."""
+        return self.shared.get(id(batch)) or Minibatch(self, batch)
+
     def phi_inputs(self, batch: dict) -> tuple:
         """Normalised states phi sees in Q(s, .) and in the bootstrap Q(s', .), by ``phi_state``."""
         if self.successor and self.settings.phi_state == "next":
             keys = ("next_obs", "next2_obs")
         else:
             keys = ("obs", "next_obs")
-        return tuple(self.tensor(self.obs_norm.normalize(batch[k])) for k in keys)
+        t = self.minibatch(batch)
+        return tuple(t[k] for k in keys)
 
     @property
     def max_return(self) -> float:
@@ -329,9 +371,9 @@ class DDPG:
         if getattr(self.settings, "n_step", 1) > 1:
             return self.n_step_target(batch)
         with torch.no_grad():
-            o2, g = self.inputs(batch["next_obs"], batch["goal"])
-            q_next = self.target_q(o2, g, self.phi_inputs(batch)[1])
-            r = self.tensor(batch["reward"])
+            t = self.minibatch(batch)
+            q_next = self.target_q(t["next_obs"], t["goal"], self.phi_inputs(batch)[1])
+            r = t["reward"]
             alive = 1.0 - r if self.settings.terminal_on_success else torch.ones_like(r)
             return (r + self.settings.gamma * alive * q_next).clamp(0.0, self.max_return)
 
@@ -356,9 +398,10 @@ class DDPG:
             raise ValueError(f"this agent's TD target is over n_step = {self.settings.n_step} steps: sample its "
                              "minibatches with buffer.sample(..., n_step=config.n_step)")
         with torch.no_grad():
-            o_n, g = self.inputs(batch["n_obs"], batch["goal"])
-            q_next = self.target_q(o_n, g, o_n)
-            r, m = self.tensor(batch["n_rewards"]), self.tensor(batch["n_len"])
+            t = self.minibatch(batch)
+            o_n = t["n_obs"]
+            q_next = self.target_q(o_n, t["goal"], o_n)
+            r, m = t["n_rewards"], t["n_len"]
             steps = torch.arange(r.shape[1], dtype=r.dtype, device=r.device)
             r = r * (steps < m[:, None])  # the rewards within the episode
             gamma = self.settings.gamma
@@ -371,20 +414,43 @@ class DDPG:
             returns = (gamma ** steps * r * before).sum(dim=1)
             return (returns + gamma ** m * after * q_next).clamp(0.0, self.max_return)
 
-    def critic_loss(self, batch: dict, y: torch.Tensor | None = None) -> torch.Tensor:
+    def critic_loss(self, batch: dict, y: torch.Tensor | None = None, block: str | None = None) -> torch.Tensor:
         """Squared TD error of Eq. (3) (with ``twin_q``, the mean over both critics); ``y``: the
-        batch's ``td_target`` where it is known already."""
-        o, g = self.inputs(batch["obs"], batch["goal"])
-        a, phi_obs = self.tensor(batch["action"]), self.phi_inputs(batch)[0]
+        batch's ``td_target`` where it is known already. ``block``: the successor block ("psi" or
+        "phi") that this loss steps; the other head is then computed without a gradient, as the
+        step leaves it where it is, and a phi step reuses the phi(s, g) of a psi step on the same
+        minibatch within ``update`` (the psi step does not move phi). The numbers are those of
+        the whole critic's forward pass."""
+        t = self.minibatch(batch)
+        o, g, a, phi_obs = t["obs"], t["goal"], t["action"], self.phi_inputs(batch)[0]
         y = self.td_target(batch) if y is None else y
-        return sum(((c(o, g, a, phi_obs) - y) ** 2).mean() for c in self.critics) / len(self.critics)
+        if not self.successor or block not in ("psi", "phi"):
+            return sum(((c(o, g, a, phi_obs) - y) ** 2).mean() for c in self.critics) / len(self.critics)
+        qs = []
+        for i, c in enumerate(self.critics):
+            if block == "psi":  # phi with its graph, kept for the phi step on this minibatch
+                phi = t.phi[i] = c.phi(phi_obs, g)
+                qs.append((c.psi(o, a) * phi.detach()).sum(-1))
+            else:
+                with torch.no_grad():
+                    psi = c.psi(o, a)
+                phi = t.phi.pop(i) if i in t.phi else c.phi(phi_obs, g)
+                qs.append((psi * phi).sum(-1))
+        return sum(((q - y) ** 2).mean() for q in qs) / len(self.critics)
 
     def actor_loss(self, batch: dict) -> torch.Tensor:
-        """-Q(s, g, pi(s, g)) plus the action L2 penalty: Eq. (5) for either critic."""
-        o, g = self.inputs(batch["obs"], batch["goal"])
+        """-Q(s, g, pi(s, g)) plus the action L2 penalty: Eq. (5) for either critic (for the
+        successor critic, phi(s, g), which does not depend on the action, without a gradient)."""
+        t = self.minibatch(batch)
+        o, g = t["obs"], t["goal"]
         action = self.actor(o, g)
-        penalty = self.settings.action_l2 * ((action / self.max_action) ** 2).mean()
-        return -self.critic(o, g, action, self.phi_inputs(batch)[0]).mean() + penalty
+        penalty = self.settings.action_l2 * (unscaled(action, self.max_action) ** 2).mean()
+        phi_obs = self.phi_inputs(batch)[0]
+        if self.successor:
+            with torch.no_grad():
+                phi = self.critic.phi(phi_obs, g)
+            return -(self.critic.psi(o, action) * phi).sum(-1).mean() + penalty
+        return -self.critic(o, g, action, phi_obs).mean() + penalty
 
     def block_step(self, block: str, batch: dict, y: torch.Tensor | None = None) -> float:
         """One constrained step of one successor block ("psi": theta_1, "phi": theta_2) on the
@@ -395,13 +461,13 @@ class DDPG:
             opt, params = getattr(self, f"{block}_opt"), self.groups[block]
         else:
             opt, params = {"psi": self.psi_opt, "phi": self.phi_opt}[block], self.block_parameters(block)
-        loss = self.critic_loss(batch, y)
+        loss = self.critic_loss(batch, y, block)
         for critic in self.critics:
             critic.zero_grad()
         # the gradient of this block only: the other block's backward pass is never run
         for p, g in zip(params, torch.autograd.grad(loss, params)):
             p.grad = g
-        torch.nn.utils.clip_grad_norm_(params, self.settings.grad_clip)
+        torch.nn.utils.clip_grad_norm_(params, self.settings.grad_clip, foreach=True)
         opt.step()
         return loss.item()
 
@@ -414,6 +480,14 @@ class DDPG:
         turn (as psi and phi); ``successor_joint`` 1 steps psi and phi together (as UVFA)."""
         if len(batches) != self.batches_per_update:
             raise ValueError(f"this critic updates on {self.batches_per_update} minibatches, got {len(batches)}")
+        self.shared = {id(b): Minibatch(self, b) for b in batches}  # each minibatch's tensors, made once
+        try:
+            return self._update(batches)
+        finally:
+            self.shared = {}
+
+    def _update(self, batches) -> dict:
+        """The body of ``update``."""
         joint = self.successor and getattr(self.settings, "successor_joint", 0)
         if not self.successor and getattr(self.settings, "uvfa_groups", 1) == 2:
             y = self.td_target(batches[0]) if self.settings.target_noise == 0 else None
@@ -429,7 +503,7 @@ class DDPG:
             loss.backward()
             if self.settings.clip_uvfa or joint:  # the bound each successor block's step has
                 torch.nn.utils.clip_grad_norm_([p for c in self.critics for p in c.parameters()],
-                                               self.settings.grad_clip)
+                                               self.settings.grad_clip, foreach=True)
             self.critic_opt.step()
             critic_loss = loss.item()
         actor_loss = self.actor_loss(batches[0])
@@ -461,6 +535,9 @@ class DDPG:
     def load_state_dict(self, state: dict) -> None:
         for k, v in state.items():
             getattr(self, k).load_state_dict(v)
+        for name in ("actor_opt",) + self.optimizer_names:  # checkpoints from before foreach=True carry None
+            for group in getattr(self, name).param_groups:
+                group["foreach"] = True
 
 
 def psi_spread(agent: DDPG, buffer, n: int = 256, rng: np.random.Generator | None = None) -> dict:

@@ -1,0 +1,221 @@
+"""Where a training run's time goes, and training speed before and after a change; prints figures (not a test).
+
+    python benchmarks/speed.py profile push            # one run under timers: seconds per part of the loop
+    python benchmarks/speed.py bound                   # bare env steps/s and one update's cost, per run
+    python benchmarks/speed.py compare --before REV    # REV's tree against this one: env steps/s, ratio, rows equal?
+
+The three runs (``RUNS``): fetch-push with its default (successor) critic, fetch-push with the UVFA critic,
+and point-smaze with ESM on the successor critic (Fig. 2's ESM), each a short ``python -m esm_lite train``.
+
+``profile`` wraps the loop's functions in timers that count each second once (a part's own time, less the
+parts it calls), so the parts add up to the run's wall-clock; what no timer covers is "the rest of the loop".
+``compare`` checks out REV in a git worktree, runs the same command there and here, one after the other
+(``--repeat`` times each, alternating), and reports the median env steps per second of each and their ratio,
+and whether progress.csv and rollouts.csv are equal row for row (wall_s aside). Run it on an idle machine.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+RUNS = {  # name: (train arguments, env steps)
+    "push": (["--task", "fetch-push"], 3000),
+    "push-uvfa": (["--task", "fetch-push", "--critic", "uvfa"], 3000),
+    "smaze-esm": (["--task", "point-smaze", "--critic", "successor", "--goals", "esm"], 6000),
+}
+
+
+class Timers:
+    """Exclusive timers: a wrapped call's time, less that of the wrapped calls inside it."""
+
+    def __init__(self):
+        self.total, self.calls, self.stack = defaultdict(float), defaultdict(int), []
+
+    def wrap(self, owner, name: str, part: str, inside: dict | None = None) -> None:
+        """Time ``owner.name`` as ``part``; ``inside`` {outer part: part}: the part it counts as
+        when called within that outer part (e.g. env steps within the evaluation)."""
+        inner = getattr(owner, name)
+
+        def timed(*args, **kwargs):
+            outer = [p for p, _ in self.stack]
+            this = next((v for k, v in (inside or {}).items() if k in outer), part)
+            start = time.perf_counter()
+            self.stack.append([this, 0.0])
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                this, nested = self.stack.pop()
+                spent = time.perf_counter() - start
+                self.total[this] += spent - nested
+                self.calls[this] += 1
+                if self.stack:
+                    self.stack[-1][1] += spent
+
+        setattr(owner, name, timed)
+
+
+def profile(name: str, steps: int | None = None) -> None:
+    """Train run ``name`` for ``steps`` env steps under ``Timers``; print the parts."""
+    import torch
+
+    from esm_lite import agent as agent_mod, goals, runs, train as train_mod
+    from esm_lite.buffer import EpisodeBuffer
+    from esm_lite.cli import main as cli_main
+
+    args, default_steps = RUNS[name]
+    steps = steps or default_steps
+    t = Timers()
+    ev = {"evaluation episodes": "evaluation episodes"}
+    t.wrap(train_mod, "evaluate", "evaluation episodes")
+    t.wrap(train_mod.EnvPool, "step_wait", "env steps", ev)
+    t.wrap(train_mod.EnvPool, "reset", "env steps", ev)
+    t.wrap(agent_mod.DDPG, "act", "actor forward passes in rollouts", ev)
+    t.wrap(EpisodeBuffer, "sample", "buffer sampling and relabelling")
+    t.wrap(EpisodeBuffer, "store_episode", "storing episodes, normaliser updates")
+    t.wrap(agent_mod.Normalizer, "update", "storing episodes, normaliser updates")
+    t.wrap(agent_mod.DDPG, "td_target", "target computation")
+    t.wrap(agent_mod.DDPG, "critic_loss", "critic forward passes")
+    t.wrap(agent_mod.DDPG, "actor_loss", "actor step forward passes (actor and critic)")
+    t.wrap(torch.autograd, "grad", "backward passes")
+    t.wrap(torch.Tensor, "backward", "backward passes")
+    t.wrap(torch.nn.utils, "clip_grad_norm_", "gradient clipping")
+    t.wrap(torch.optim.Adam, "step", "optimiser steps")
+    t.wrap(agent_mod.DDPG, "update_targets", "target updates")
+    t.wrap(agent_mod.DDPG, "update", "update: the rest (zero_grad, tensors, Python)")
+    t.wrap(train_mod, "psi_spread", "the psi spread measurement")
+    for obj in vars(goals).values():
+        if isinstance(obj, type) and "behavior_goals" in vars(obj):
+            t.wrap(obj, "behavior_goals", "goal selection")
+    for method in ("save_checkpoint", "write_progress", "append_rollouts", "write_config"):
+        t.wrap(runs.Run, method, "writing rows and checkpoints")
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        cli_main(["train", *args, "--steps", str(steps), "--out", out, "--no-progress"])
+        wall = time.perf_counter() - start
+    covered = sum(t.total.values())
+    print(f"{name}: python -m esm_lite train {' '.join(args)} --steps {steps}: {wall:.1f} s wall, "
+          f"{steps / wall:.0f} env steps/s")
+    print("| part | s | % of wall | calls |\n|---|---|---|---|")
+    for part, s in sorted(t.total.items(), key=lambda kv: -kv[1]):
+        print(f"| {part} | {s:.2f} | {100 * s / wall:.1f} | {t.calls[part]:,} |")
+    print(f"| the rest of the loop | {wall - covered:.2f} | {100 * (wall - covered) / wall:.1f} | |")
+
+
+def bound(name: str) -> None:
+    """Bare env steps/s of the task (random actions), one update's cost at the run's defaults, and the
+    run's lower bound per 1,000 env steps (env steps, evaluation steps and updates, nothing else)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import torch
+    from foundation import env_step_rate, update_cost
+
+    from esm_lite.config import TrainConfig
+    from esm_lite.tasks import get_task
+
+    args, _ = RUNS[name]
+    kv = dict(zip(args[::2], args[1::2]))
+    config = TrainConfig.for_task(kv["--task"], critic=kv.get("--critic"), goals=kv.get("--goals"))
+    torch.set_num_threads(config.torch_threads)
+    env = get_task(config.task).make_env()
+    rate = env_step_rate(config.task)
+    update = update_cost(config, env)
+    T = env.spec.max_episode_steps
+    if config.updates_per_step > 0:
+        updates = config.updates_per_step * 1000
+    else:
+        updates = config.updates_per_cycle * 1000 / (config.episodes_per_cycle * T)
+    if config.eval_every > 0:
+        evals = config.n_test_episodes * T * 1000 / config.eval_every
+    else:
+        evals = config.n_test_episodes * T * 1000 / (config.cycles_per_epoch * config.episodes_per_cycle * T)
+    per_1k = (1000 + evals) / rate + updates * update
+    print(f"{name}: bare env {rate:,.0f} steps/s; one {config.critic} update {1000 * update:.2f} ms "
+          f"({config.layers}x{config.critic_hidden or config.hidden}, batch {config.batch_size}); per 1,000 env steps "
+          f"{updates:.0f} updates and up to {evals:.0f} evaluation steps: bound {per_1k:.2f} s = "
+          f"{1000 / per_1k:.0f} env steps/s")
+
+
+def _run(tree: Path, args: list, steps: int, out: Path) -> float:
+    """Train in ``tree``'s code into ``out``; return env steps per second of its training (progress.csv wall_s)."""
+    env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
+    subprocess.run([sys.executable, "-m", "esm_lite", "train", *args, "--steps", str(steps), "--out", str(out),
+                    "--no-progress"], cwd=tree, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    with open(out / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    return float(rows[-1]["env_steps"]) / float(rows[-1]["wall_s"])
+
+
+def _rows(path: Path) -> list:
+    with open(path) as f:
+        return [{k: v for k, v in row.items() if k != "wall_s"} for row in csv.DictReader(f)]
+
+
+def compare(before: str, names: list, repeat: int) -> None:
+    """``before``'s tree against this one, the same command, one run at a time."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "before"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), before], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                                  text=True).stdout.strip()
+            dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "esm_lite"], capture_output=True,
+                                   text=True).stdout.strip()
+            print(f"before: {before}; after: this tree ({head}{' + uncommitted changes' if dirty else ''}); "
+                  f"{repeat} run(s) of each, alternating; {os.cpu_count()} CPUs")
+            print("| run | env steps | before: env steps/s | after: env steps/s | ratio | progress.csv, rollouts.csv equal |")
+            print("|---|---|---|---|---|---|")
+            for name in names:
+                args, steps = RUNS[name]
+                rates = {"before": [], "after": []}
+                for i in range(repeat):
+                    for label, tree in (("before", base), ("after", ROOT)):
+                        rates[label].append(_run(tree, args, steps, Path(tmp) / f"{name}-{label}-{i}"))
+                equal = all(_rows(Path(tmp) / f"{name}-before-{i}" / f) == _rows(Path(tmp) / f"{name}-after-{i}" / f)
+                            for i in range(repeat) for f in ("progress.csv", "rollouts.csv"))
+                b, a = statistics.median(rates["before"]), statistics.median(rates["after"])
+                print(f"| {name} | {steps:,} | {b:.1f} | {a:.1f} | {a / b:.2f} | {'yes' if equal else 'NO'} |",
+                      flush=True)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("profile", help="seconds per part of the training loop")
+    p.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
+    p.add_argument("--steps", type=int, default=None, help="env steps (default: the run's own)")
+    b = sub.add_parser("bound", help="bare env steps/s and one update's cost")
+    b.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
+    c = sub.add_parser("compare", help="the commit before a change against this tree")
+    c.add_argument("--before", required=True, help="a git revision (commit, tag, branch)")
+    c.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
+    c.add_argument("--repeat", type=int, default=1, help="runs of each tree per run name (the median is reported)")
+    a = parser.parse_args(argv)
+    a.runs = a.runs or list(RUNS)
+    unknown = [r for r in a.runs if r not in RUNS]
+    if unknown:
+        parser.error(f"unknown run(s) {unknown}: choose from {list(RUNS)}")
+    if a.command == "profile":
+        for name in a.runs:
+            profile(name, a.steps)
+    elif a.command == "bound":
+        for name in a.runs:
+            bound(name)
+    else:
+        compare(a.before, a.runs, a.repeat)
+
+
+if __name__ == "__main__":
+    main()
