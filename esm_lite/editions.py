@@ -8,12 +8,16 @@ Cells are marked by cell tags (nbgrader's convention for the markers):
 - ``exercise``: a code cell holding the reference solution between ``### BEGIN SOLUTION`` and
   ``### END SOLUTION``; the student edition replaces those lines by a ``raise NotImplementedError``;
 - ``check``: the check of the exercise above (``esm_lite.exercises.attempt``), which in the student
-  edition reports "not attempted" and hands the reference to the later cells.
+  edition reports "not attempted" and hands the reference to the later cells;
+- ``edition``: one line saying which edition this is (``note``);
+- ``timings``: the compute time measured at teaching scale (below), shown in the source and the executed
+  edition; the student edition leaves this cell out and gives the total in its ``edition`` line.
 
 The executed edition runs every cell of its source at teaching scale (``ESM_QUICK`` unset) with
 nbclient, keeps the outputs and figures, and records each cell's start and end (nbclient's
 timing), from which ``section_times`` gives the minutes per section; those times are written
-into the markdown cell tagged ``timings`` of the source (and so of both editions).
+into the markdown cell tagged ``timings`` of the source (and so of the executed edition, and of
+the student edition's ``edition`` line).
 """
 from __future__ import annotations
 
@@ -29,18 +33,12 @@ import nbformat
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 EDITIONS = ("student", "executed")
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
-NOTES = {  # what the cell tagged ``edition`` says in each edition (the source keeps its own text)
-    "student": ("**Exercises.** This is the student edition (`notebooks/student/`, built from `notebooks/` by "
-                "`python -m esm_lite notebooks student`). Each exercise cell holds a stub that raises "
-                "`NotImplementedError`: replace the `raise` line by your code and run the check cell below it. "
-                "The check compares your function with the package's on cases it builds, and switches the package's "
-                "own function off while yours runs; a wrong answer stops with a hint. An exercise you leave as a stub "
-                "is reported as not attempted, and the later cells use the package's function instead."),
-    "executed": ("**This is the reading edition** (`notebooks/executed/`): the notebook of `notebooks/` run top to "
-                 "bottom at teaching scale by `python -m esm_lite notebooks executed`, with its outputs and figures, "
-                 "to read without running. Its exercise cells hold the written-out solutions; students work in "
-                 "`notebooks/student/`."),
+NOTES = {  # what the cell tagged ``edition`` says in each edition (the source keeps its own text): one line
+    "student": "**Student edition:** replace each `raise NotImplementedError` by your code, then run the check cell below it.",
+    "executed": ("**Reading edition:** this notebook run at teaching scale, with its outputs and the exercises' "
+                 "written-out solutions; students work in `notebooks/student/`."),
 }
+_COMPUTE = re.compile(r"about (\d+(?:\.\d+)?) min on (an? [\w-]+ CPU)")  # in the text of ``timings_markdown``
 STUB = 'raise NotImplementedError("Exercise: write this part, then run the check cell below")'
 
 
@@ -93,21 +91,39 @@ def relink(markdown: str) -> str:
     return _LINK.sub(fix, markdown)
 
 
+def note(nb, edition: str) -> str:
+    """The one line that the ``edition`` cell of ``nb``'s edition shows: NOTES, and in the student
+    edition also the compute time that the source's ``timings`` cell measured (that cell itself is
+    left out of the student edition)."""
+    if edition != "student":
+        return NOTES[edition]
+    measured = [m for c in nb.cells if "timings" in tags(c) for m in [_COMPUTE.search(c.source)] if m]
+    if not measured:
+        return NOTES[edition]
+    minutes, machine = measured[0].groups()
+    return f"{NOTES[edition][:-1]}; running all cells takes about {minutes} min on {machine}."
+
+
 def with_note(nb, edition: str):
-    """A copy of ``nb`` whose ``edition`` cell says which edition it is (NOTES), with its
-    relative links fixed for the edition's folder (``relink``)."""
+    """A copy of ``nb`` whose ``edition`` cell says which edition it is (``note``), with its
+    relative links fixed for the edition's folder (``relink``); the student edition has no
+    ``timings`` cell (its note gives the compute time in one clause)."""
     nb = copy.deepcopy(nb)
+    line = note(nb, edition)
+    if edition == "student":
+        nb.cells = [c for c in nb.cells if "timings" not in tags(c)]
     for cell in nb.cells:
         if "edition" in tags(cell):
-            cell.source = NOTES[edition]
+            cell.source = line
         elif cell.cell_type == "markdown":
             cell.source = relink(cell.source)
     return nb
 
 
 def student(nb):
-    """The student edition of a source notebook: each ``exercise`` cell's solution is a stub,
-    the ``edition`` cell says so; every other cell is as in the source. Outputs are cleared."""
+    """The student edition of a source notebook: each ``exercise`` cell's solution is a stub, the
+    ``edition`` cell says so in one line with the compute time, the ``timings`` cell is left out;
+    every other cell is as in the source. Outputs are cleared."""
     nb = with_note(nb, "student")
     for i, cell in enumerate(nb.cells):
         marked = cell.cell_type == "code" and any(line.strip() in (BEGIN, END) for line in cell.source.split("\n"))

@@ -20,7 +20,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 01 | greedy diverse set U (Alg. 2 line 6) | ``check_select_diverse`` | ``matching.select_diverse`` |
 | 01 | Eq. (6) with the first-reach value | ``check_first_reach_scores`` | ``tabular.first_reach_scores`` |
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
-| 02 | measure the heads: psi's and phi's norms and Q's range, raw against unit heads | ``check_head_stats`` | ``head_stats`` |
+| 02 | the free scale of Eq. (2): the TD gradients of both heads | ``check_td_head_gradients`` | ``td_head_gradients`` (torch autograd) |
 | 03 | Eq. (6) from the deep critic's two heads (given as arrays, ``phi_pairs``) | ``check_eq6_goals`` | ``eq6_goals`` (``matching.goal_scores``, ``matching.select_goals``) |
 | 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
@@ -145,8 +145,23 @@ def check_select_diverse(select) -> None:
         with _without("esm_lite.matching.select_diverse"):
             yours = np.asarray(select(F, k, first))
         assert yours.shape == (k,), f"U must hold k = {k} indices in selection order, got shape {yours.shape}"
-        assert np.array_equal(yours, want), (f"U = {yours.tolist()}, expected {want.tolist()}: each step adds the row "
-                                             "whose LARGEST similarity to U is SMALLEST, never one already in U")
+        if not np.array_equal(yours, want):
+            raise AssertionError(_diverse_hint(F, yours, want))
+
+
+def _diverse_hint(F, yours, want) -> str:
+    """Where two selection orders first part, with the similarities of both picks to the members
+    chosen so far: data to reason from, not the rule."""
+    at = int(np.flatnonzero(yours != want)[0])
+    head = f"U = {yours.tolist()}, expected {want.tolist()}"
+    if at == 0:
+        return f"{head}: U starts with the row `first` given to the function"
+    members, mine, theirs = want[:at], int(yours[at]), int(want[at])
+    if mine in members:
+        return f"{head}: row {mine} is picked a second time, but it is already a member of U"
+    return (f"{head}: as member {at + 1} you added row {mine}, whose similarities to the members so far "
+            f"{members.tolist()} are {np.round(F[mine, members], 2).tolist()}; the expected row {theirs} has "
+            f"{np.round(F[theirs, members], 2).tolist()}. Which one number per row ranks row {theirs} before row {mine}?")
 
 
 @falls_back_to(tabular.first_reach_scores)
@@ -168,8 +183,8 @@ def check_first_reach_scores(score) -> None:
                       "esm_lite.tabular.first_reach_scores"):
             yours = score(M_sa, M, s_U, a_U, candidates, gamma)
         _same(yours, want, f"scores of {len(candidates)} candidate goals (gamma {gamma}): the sum over U of the "
-                           "first-reach value Q(s_i, a_i, g_j); M(s, a, g) counts every visit to g, the one at "
-                           "time 0 when s = g included, and each return to g again", atol=1e-8)
+                           "first-reach value Q(s_i, a_i, g_j). Solve the identity for Q pair by pair (i, j): whose "
+                           "diagonal entry of M divides, and for which pairs is the indicator 1?", atol=1e-8)
 
 
 # ----- notebook 02 ----------------------------------------------------------------
@@ -247,44 +262,36 @@ def compare_prediction(prediction: dict, outcome: dict) -> None:
         print(f"{key:30s} predicted {said:12s} stored runs {value}{verdict}")
 
 
-def head_stats(agent, batch) -> dict:
-    """Notebook 02's exercise 1, the package's way: on the batch's (s, a, g), with phi seeing the
-    current state s, the mean norm of psi(s, a) and of phi(s, g) over the batch (each row's
-    Euclidean norm, then the mean) and the smallest and largest Q = psi^T phi, of the ONLINE critic."""
-    with torch.no_grad():
-        obs, goal = agent.inputs(batch["obs"], batch["goal"])
-        psi = agent.critic.psi(obs, agent.tensor(batch["action"]))
-        phi = agent.critic.phi(obs, goal)
-        q = (psi * phi).sum(dim=-1)
-    return {"psi norm": psi.norm(dim=-1).mean().item(), "phi norm": phi.norm(dim=-1).mean().item(),
-            "Q min": q.min().item(), "Q max": q.max().item()}
+def td_head_gradients(psi, phi, y):
+    """Notebook 02's exercise 1, by torch's autograd (not by the formula the learner derives): the
+    gradients of the squared TD error L = mean_b (y_b - psi_b^T phi_b)^2 (Eq. (2), (3) with y fixed)
+    with respect to the two heads' outputs psi (B, d) and phi (B, d), as two (B, d) arrays."""
+    psi_t = torch.tensor(np.asarray(psi, dtype=np.float64), requires_grad=True)
+    phi_t = torch.tensor(np.asarray(phi, dtype=np.float64), requires_grad=True)
+    y_t = torch.as_tensor(np.asarray(y, dtype=np.float64))
+    loss = ((y_t - (psi_t * phi_t).sum(dim=-1)) ** 2).mean()
+    grad_psi, grad_phi = torch.autograd.grad(loss, (psi_t, phi_t))
+    return grad_psi.numpy(), grad_phi.numpy()
 
 
-HEAD_STATS_KEYS = ("psi norm", "phi norm", "Q min", "Q max")
-
-
-@falls_back_to(head_stats)
-def check_head_stats(measure, obs_dim: int = 10, goal_dim: int = 3, act_dim: int = 4) -> None:
-    """``measure(agent, batch)`` returns the dict of ``head_stats`` (mean head norms, Q's range) for
-    toy successor agents with raw and with unit heads, before and after a few updates."""
-    for unit, updates, seed in ((0, 0, 3), (0, 5, 6), (1, 0, 8)):
-        torch.manual_seed(seed)
-        agent = toy_agent(obs_dim, goal_dim, act_dim, unit_features=unit)
-        for u in range(updates):
-            agent.update(*[random_batch(100 * seed + 10 * u + j, obs_dim, goal_dim, act_dim)
-                           for j in range(agent.batches_per_update)])
-        batch = random_batch(seed, obs_dim, goal_dim, act_dim)
-        want = head_stats(agent, batch)
-        with torch.no_grad(), _without("esm_lite.exercises.head_stats"):
-            yours = measure(agent, batch)
-        assert isinstance(yours, dict) and set(yours) == set(HEAD_STATS_KEYS), \
-            f"return a dict with exactly the keys {list(HEAD_STATS_KEYS)}"
-        for key in HEAD_STATS_KEYS:
-            value = float(torch.as_tensor(yours[key]))
-            assert np.isclose(value, want[key], atol=1e-4), (
-                f"{key} ({'unit' if unit else 'raw'} heads, after {updates} updates): {value:.4f}, expected "
-                f"{want[key]:.4f}. Which network is the critic being trained, what do its nets take as input, "
-                "and over which axis is the norm of one feature vector taken?")
+@falls_back_to(td_head_gradients)
+def check_td_head_gradients(gradients) -> None:
+    """``gradients(psi, phi, y)`` returns (dL/dpsi, dL/dphi), (B, d) each, for L = mean_b (y_b -
+    psi_b^T phi_b)^2; checked against autograd on random heads of several batch sizes, widths and
+    scales, with targets above and below Q."""
+    rng = np.random.default_rng(5)
+    for B, d, scale in ((1, 3, 1.0), (5, 1, 0.5), (32, 8, 2.0), (16, 4, 0.1)):
+        psi, phi = scale * rng.normal(size=(B, d)), rng.normal(size=(B, d)) / scale
+        y = (rng.random(B) < 0.5).astype(float)
+        want = td_head_gradients(psi, phi, y)
+        with _without("esm_lite.exercises.td_head_gradients"):
+            out = gradients(psi.copy(), phi.copy(), y.copy())
+        assert isinstance(out, tuple) and len(out) == 2, "return two arrays: the gradient with respect to psi, then phi"
+        for head, yours, ref in zip(("psi", "phi"), out, want):
+            yours = yours.detach().cpu().numpy() if torch.is_tensor(yours) else np.asarray(yours, dtype=float)
+            _same(yours, ref, f"dL/d{head} (B = {B}, d = {d}): one row per transition. Which head multiplies the "
+                              "residual y - Q in row b, with which sign and factor, and what does the mean over the "
+                              "batch add?", atol=1e-8)
 
 
 # ----- notebook 03 ----------------------------------------------------------------

@@ -50,12 +50,28 @@ def test_every_source_notebook_has_tagged_exercises_and_checks():
         assert [c for c in cells if "timings" in editions.tags(c)], f"{path.name}: a cell tagged 'timings' holds its times"
 
 
-def test_each_edition_says_what_it_is():
+def test_each_edition_says_what_it_is_in_one_line():
     path = editions.sources()[0]
     nb = nbformat.read(path, as_version=4)
     for edition, built in (("student", editions.student(nb)), ("executed", editions.with_note(nb, "executed"))):
         notes = [c.source for c in built.cells if "edition" in editions.tags(c)]
-        assert notes == [editions.NOTES[edition]]
+        assert notes == [editions.note(nb, edition)] and "\n" not in notes[0]
+        assert notes[0].startswith(editions.NOTES[edition][:-1])
+
+
+def test_the_student_edition_gives_the_compute_time_in_its_note_and_leaves_the_timings_cell_out():
+    from nbformat.v4 import new_markdown_cell
+
+    note, timings = new_markdown_cell("source's own text"), new_markdown_cell(
+        editions.timings_markdown(new_notebook(cells=[]), 84.0, "a 2-core CPU"))
+    note.metadata["tags"], timings.metadata["tags"] = ["edition"], ["timings"]
+    nb = new_notebook(cells=[note, timings, new_markdown_cell("## 1. One")])
+    built = editions.student(nb)
+    assert [c.source for c in built.cells] == [
+        editions.NOTES["student"][:-1] + "; running all cells takes about 1.4 min on a 2-core CPU.", "## 1. One"]
+    assert len(editions.with_note(nb, "executed").cells) == 3  # the reading edition keeps the timings cell
+    nb.cells[1].source = "not measured yet"
+    assert editions.student(nb).cells[0].source == editions.NOTES["student"]
 
 
 def test_section_times_add_up_per_heading():

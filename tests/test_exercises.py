@@ -107,6 +107,9 @@ def test_select_diverse_check():
 
     for wrong in (nearest_first, mean_not_max, one_too_few, min_not_max, ignores_first):
         fails(exercises.check_select_diverse, wrong)
+    with pytest.raises(AssertionError) as hint:  # the hint shows the data where the orders part, not the rule
+        exercises.check_select_diverse(mean_not_max)
+    assert "similarities" in str(hint.value) and not re.search(r"largest|smallest|max|min", str(hint.value), re.I)
 
 
 def first_reach_variant(indicator=True, discount=True, own_diagonal=False, raw_m=False, mean=False):
@@ -151,33 +154,34 @@ def test_bootstrap_target_check():
         fails(exercises.check_bootstrap_target, bootstrap_variant(**wrong))
 
 
-def head_stats_variant(batch_axis=False, raw_inputs=False, target=False, policy_action=False, phi_next=False,
-                       total=False):
-    def measure(agent, batch):
-        with torch.no_grad():
-            if raw_inputs:
-                obs, goal = agent.tensor(batch["obs"]), agent.tensor(batch["goal"])
-            else:
-                obs, goal = agent.inputs(batch["obs"], batch["goal"])
-            critic = agent.critic_target if target else agent.critic
-            action = agent.actor(obs, goal) if policy_action else agent.tensor(batch["action"])
-            x = agent.tensor(agent.obs_norm.normalize(batch["next_obs"])) if phi_next else obs
-            psi, phi = critic.psi(obs, action), critic.phi(x, goal)
-            q = (psi * phi).sum(-1)
-            norm = lambda t: t.norm(dim=0 if batch_axis else -1)  # noqa: E731
-            pool = (lambda t: norm(t).sum()) if total else (lambda t: norm(t).mean())  # noqa: E731
-            return {"psi norm": pool(psi).item(), "phi norm": pool(phi).item(), "Q min": q.min().item(),
-                    "Q max": q.max().item()}
-    return measure
+def head_gradients_variant(sign=-2.0, mean=True, swapped=False, residual=True, transposed=False):
+    """The TD gradients of both heads, (dL/dpsi, dL/dphi), with one mistake at a time."""
+    def gradients(psi, phi, y):
+        r = (y - (psi * phi).sum(axis=-1)) if residual else np.ones(len(y))
+        factor = sign * r[:, None] / (len(y) if mean else 1.0)
+        g_psi, g_phi = (factor * psi, factor * phi) if swapped else (factor * phi, factor * psi)
+        return (g_phi, g_psi) if transposed else (g_psi, g_phi)
+    return gradients
 
 
-def test_head_stats_check():
-    exercises.check_head_stats(solution("02", "my_head_stats"))
-    exercises.check_head_stats(head_stats_variant())  # the variant machinery itself is right
-    for wrong in (dict(batch_axis=True), dict(raw_inputs=True), dict(target=True), dict(policy_action=True),
-                  dict(phi_next=True), dict(total=True)):
-        fails(exercises.check_head_stats, head_stats_variant(**wrong))
-    fails(exercises.check_head_stats, lambda agent, batch: list(exercises.head_stats(agent, batch).values()))
+def test_td_head_gradients_check():
+    exercises.check_td_head_gradients(solution("02", "my_td_head_gradients"))
+    exercises.check_td_head_gradients(head_gradients_variant())  # the variant machinery itself is right
+    for wrong in (dict(sign=2.0), dict(sign=-1.0), dict(mean=False), dict(swapped=True), dict(residual=False),
+                  dict(transposed=True)):
+        fails(exercises.check_td_head_gradients, head_gradients_variant(**wrong))
+    fails(exercises.check_td_head_gradients, lambda psi, phi, y: head_gradients_variant()(psi, phi, y)[0])  # one array
+    fails(exercises.check_td_head_gradients,  # the batch summed: one (d,) gradient per head
+          lambda psi, phi, y: tuple(g.sum(axis=0) for g in head_gradients_variant()(psi, phi, y)))
+
+
+def test_the_free_scale_is_what_the_gradients_show():
+    rng = np.random.default_rng(0)
+    psi, phi, y = rng.normal(size=(20, 4)), rng.normal(size=(20, 4)), (rng.random(20) < 0.5).astype(float)
+    g_psi, g_phi = exercises.td_head_gradients(psi, phi, y)
+    g_psi_c, g_phi_c = exercises.td_head_gradients(10 * psi, phi / 10, y)
+    assert np.allclose(g_psi_c, g_psi / 10) and np.allclose(g_phi_c, 10 * g_phi)
+    assert abs((g_psi * psi).sum() - (g_phi * phi).sum()) < 1e-12  # no component along the rescaling (psi, -phi)
 
 
 def test_raw_heads_prediction_is_printed_not_graded(capsys):
@@ -190,7 +194,7 @@ def test_raw_heads_prediction_is_printed_not_graded(capsys):
 
 FALLBACKS_01_02 = {"check_td_sr_update": "td_sr_update", "check_select_diverse": "select_diverse",
                    "check_first_reach_scores": "first_reach_scores", "check_bootstrap_target": "bootstrap_target",
-                   "check_head_stats": "head_stats"}
+                   "check_td_head_gradients": "td_head_gradients"}
 
 
 def test_a_stub_gets_the_checks_fallback_and_no_check_cell_of_01_02_names_it():
@@ -331,8 +335,8 @@ def test_omega_pick_check(maze_agent_and_buffer, uvfa_maze_agent):
     (exercises.check_select_diverse, lambda F, k, first: exercises.matching.select_diverse(F, k, first=first)),
     (exercises.check_first_reach_scores, lambda *a: exercises.tabular.first_reach_scores(*a)),
     (exercises.check_bootstrap_target, lambda agent, batch, phi_state: agent.td_target(batch)),
-    (exercises.check_head_stats, lambda agent, batch: exercises.head_stats(agent, batch)),
-], ids=["td", "select", "first-reach", "target", "head-stats"])
+    (exercises.check_td_head_gradients, lambda psi, phi, y: exercises.td_head_gradients(psi, phi, y)),
+], ids=["td", "select", "first-reach", "target", "head-gradients"])
 def test_a_stub_that_calls_the_package_is_refused(check, reference):
     with pytest.raises(AssertionError, match="switches off"):
         check(reference)
@@ -462,7 +466,7 @@ def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
 
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
                                             ("01", "my_first_reach_scores"),
-                                            ("02", "my_bootstrap_target"), ("02", "my_head_stats"),
+                                            ("02", "my_bootstrap_target"), ("02", "my_td_head_gradients"),
                                             ("03", "my_eq6_goals"), ("03", "my_omega_pick"),
                                             ("04", "my_her_relabel"), ("04", "my_moved_share")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
