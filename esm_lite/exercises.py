@@ -22,7 +22,8 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
 | 02 | the free scale of Eq. (2): the TD gradients of both heads | ``check_td_head_gradients`` | ``td_head_gradients`` (torch autograd) |
 | 03 | Eq. (6) from the deep critic's two heads (given as arrays, ``phi_pairs``) | ``check_eq6_goals`` | ``eq6_goals`` (``matching.goal_scores``, ``matching.select_goals``) |
-| 03 | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
+| 03 | what decides the top k_g goals when phi ignores the state (one letter) | ``check_phi_goal_choice`` | ``phi_goal_choice`` |
+| 03 (optional) | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
 | (04) | the minibatch share of moved episodes (no exercise cell; the measurement after exercise 2 uses it) | ``check_moved_probabilities`` | ``moved_probabilities`` (``EpisodeBuffer.sample``) |
 | 04 | derive, then measure: rewarded goals away from the block's start under ``moved_weight`` w, from the w = 1 draws | ``check_moved_share`` | ``moved_share`` (measured: ``moved_shares``) |
@@ -323,8 +324,36 @@ def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int
             f"goals {np.asarray(chosen).tolist()}, expected {want_chosen.tolist()}: the k_g HIGHEST scores, best first"
 
 
+PHI_GOAL_HINTS = {
+    "a": "psi(s_i, a_i) still multiplies phi(g) in every term: change the psi rows of U and the scores change",
+    "c": "write your exercise-1 score with phi(s_i, g) = phi(g): does it keep the best member of U, or combine them all?",
+    "d": "with phi(g), phi reads no state: what is left of member i in its term, and can the terms be regrouped?",
+}
+"""What notebook 03's exercise 2 says back to each wrong choice."""
+
+
+def phi_goal_choice() -> str:
+    """Notebook 03's exercise 2, the answer: with phi(g) Eq. (6)'s score is
+    sum_i psi_i^T phi(g) = (sum_i psi_i)^T phi(g), so U enters only through the sum of its
+    psi rows (choice b): two sets U with the same sum give the same goals."""
+    return "b"
+
+
+@falls_back_to(phi_goal_choice)
+def check_phi_goal_choice(choose) -> None:
+    """``choose()`` returns one letter, the choice of notebook 03's exercise 2 ("what decides the
+    top k_g goals when phi ignores the state?"); "B", "(b)" and " b " count as "b"."""
+    assert choose is not phi_goal_choice, ("you passed exercises.phi_goal_choice, the package's own answer, which the "
+                                           "check switches off while it runs yours: return your letter")
+    with _without("esm_lite.exercises.phi_goal_choice"):
+        answer = choose()
+    letter = str(answer).strip().strip("()").strip().lower()
+    assert letter in ("a", "b", "c", "d"), f"return one of the letters 'a', 'b', 'c', 'd', got {answer!r}"
+    assert letter == phi_goal_choice(), f"({letter}) is not it. Hint: {PHI_GOAL_HINTS[letter]}"
+
+
 def omega_pick(agent, start_obs, candidates, log_density, cutoff: float):
-    """Notebook 03's exercise 2, the package's way: Q(s_0, g, pi(s_0, g)) of every candidate
+    """Notebook 03's exercise 3 (optional), the package's way: Q(s_0, g, pi(s_0, g)) of every candidate
     from the start state (``DDPG.q_value``) and OMEGA's pick among them
     (``goals.lowest_density_achievable``)."""
     q = agent.q_value(np.repeat(np.asarray(start_obs)[None], len(candidates), axis=0), candidates)

@@ -448,28 +448,48 @@ def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
                          window_steps=5000, ylim=(-0.005, top))
 
 
+SELECTOR_ORDER = ("her", "achieved", "omega", "esm")
+"""The order of the selectors in notebook 03's and 04's figures: the paper's baselines, then ESM."""
+
+
+def _by_selector(names) -> list[str]:
+    """Method names in SELECTOR_ORDER (names of other selectors after them, in their own order)."""
+    rank = {g: i for i, g in enumerate(SELECTOR_ORDER)}
+    return sorted(names, key=lambda m: rank.get(method(m).goals if method(m) else "", len(rank)))
+
+
 def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
-    """Notebook 03's one figure of the stored runs: the paper's comparison (baselines on UVFA,
-    ESM on the successor critic) as test success on the desired goal (left, Fig. 2) and as
-    success at reaching the rollouts' own behaviour goals (right, Fig. 4), from data/fig2/TASK/."""
+    """Notebook 03's one figure of the stored runs, one small panel per method and row so that no
+    curve hides another: the paper's comparison (baselines on UVFA, ESM on the successor critic),
+    test success on the desired goal (top row, Fig. 2) and success at reaching the rollouts' own
+    behaviour goals (bottom row, Fig. 4), each panel the median over seeds and the 25th-75th
+    percentile band, from data/fig2/TASK/ (``curves_on_step_grid``)."""
     folder = Path(data) / "fig2" / task
-    panels = (("test_success", "Fig. 2: test success (the desired goal)"),
-              ("behavior_success", "Fig. 4: rollouts reaching their own behaviour goal"))
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), sharey=True)
-    for ax, (column, title) in zip(axes, panels):
-        curves = {m: c for m, c in curves_on_step_grid(folder, column).items()
-                  if m.startswith("uvfa-") or m == "successor-esm"}
-        plot_median_band(ax, curves, "success rate")
-        esm = style("successor-esm")["label"]
-        for line in ax.get_lines():  # ESM on top and a little thicker: where a baseline's median equals it, both show
-            if line.get_label().startswith(esm):
-                line.set_zorder(3)
-                line.set_linewidth(3)
-        ax.get_legend().remove()
-        ax.set_title(f"{title}\n{task}, median and 25-75th percentile of {seeds_text(curves)}", fontsize=9)
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8)  # one legend, both panels
+    rows = (("test_success", "Fig. 2: test success\n(the desired goal)"),
+            ("behavior_success", "Fig. 4: rollouts reaching\ntheir own behaviour goal"))
+    grids = {column: {m: c for m, c in curves_on_step_grid(folder, column).items()
+                      if m.startswith("uvfa-") or m == "successor-esm"} for column, _ in rows}
+    methods = _by_selector(grids["test_success"])
+    fig, axes = plt.subplots(2, len(methods), figsize=(2.8 * len(methods) + 0.8, 5.2), sharex=True, sharey=True,
+                             squeeze=False)
+    for r, (column, ylabel) in enumerate(rows):
+        for c, m in enumerate(methods):
+            ax, (x, v, n), look = axes[r, c], grids[column][m], style(m)
+            ax.fill_between(x, *np.percentile(v, [25, 75], axis=0), color=look["color"], alpha=0.25, lw=0)
+            ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, label=f"{look['label']} ({n} seeds)")
+            ax.set_ylim(-0.03, 1.03)
+            ax.set_xlim(left=0)
+            ax.grid(alpha=0.3)
+            if r == 0:
+                ax.set_title(f"{look['label']}, {n} seeds", fontsize=9)
+            if c == 0:
+                ax.set_ylabel(ylabel, fontsize=9)
+            if r == 1:
+                ax.set_xlabel("env steps", fontsize=8)
+            ax.tick_params(labelsize=7)
+    fig.text(0.5, 0.005, f"{task}: median over seeds (line) and 25th-75th percentile (band)", ha="center",
+             va="bottom", fontsize=8, color="0.3")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     return fig
 
 
@@ -497,14 +517,13 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
     return fig
 
 
-def omega_selection(info: dict, task: str, start, margin: float = 0.6):
+def omega_selection(info: dict, task: str, start, margin: float = 0.3):
     """Notebook 03's picture of one OMEGA selection (``OMEGASelector.inspect``'s ``info``): the
-    maze zoomed to the achieved-goal candidates and the start ``start`` (x, y), with axes in the
-    maze's units, the log density of the achieved goals behind them, the candidates whose Q from
-    the start clears the cutoff (achievable) and OMEGA's pick; a circle of radius 1 around S
-    gives the scale."""
+    maze zoomed to the achieved-goal candidates and the start ``start`` (x, y), axes in the maze's
+    units, the log density of the achieved goals as a few shaded levels behind them, the candidates
+    whose Q from the start clears the cutoff (achievable) or not, and OMEGA's pick."""
     cands, q, pick = info["candidates"][0], info["q"][0], info["picks"][0]
-    fig, ax = plt.subplots(figsize=(5.4, 4.6))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
     draw_maze(ax, task)
     pts = np.vstack([cands, np.asarray(start)[None]])
     low, high = pts.min(axis=0) - margin, pts.max(axis=0) + margin
@@ -515,82 +534,161 @@ def omega_selection(info: dict, task: str, start, margin: float = 0.6):
     xs, ys = np.meshgrid(np.linspace(*ax.get_xlim(), 120), np.linspace(*ax.get_ylim(), 120))
     log_p = info["density"].log_density(np.stack([xs.ravel(), ys.ravel()], 1)).reshape(xs.shape)
     log_p = np.ma.masked_less(log_p, log_p.max() - 12)  # far from every achieved goal the density plunges: not drawn
-    cs = ax.contourf(xs, ys, log_p, levels=20, cmap="magma", alpha=0.55)
+    cs = ax.contourf(xs, ys, log_p, levels=5, cmap="Purples", alpha=0.6)
     fig.colorbar(cs, ax=ax, fraction=0.046, label="log density of achieved goals")
     ok = q >= info["cutoff"]
-    ax.scatter(*cands[~ok].T, s=10, c="0.5", label="Q below the cutoff")
-    ax.scatter(*cands[ok].T, s=10, c="tab:cyan", label="achievable")
-    ax.scatter(*cands[pick], s=150, marker="*", c="tab:green", edgecolors="k", label="OMEGA's pick", zorder=4)
+    ax.scatter(*cands[~ok].T, s=9, c="0.45", label="Q below the cutoff")
+    ax.scatter(*cands[ok].T, s=9, c="tab:orange", label="achievable (Q at or above it)")
+    ax.scatter(*cands[pick], s=170, marker="*", c="tab:green", edgecolors="k", label="OMEGA's pick", zorder=4)
     ax.scatter(*np.asarray(start), s=90, marker="P", c="w", edgecolors="k", label="start S", zorder=4)
-    ax.add_patch(plt.Circle(tuple(np.asarray(start)), 1.0, fill=False, ls="--", color="k", lw=0.8))
-    ax.plot([], [], ls="--", color="k", lw=0.8, label="1 unit from S")
-    ticks = np.arange(np.ceil(low[0]), high[0], 0.5), np.arange(np.ceil(low[1]), high[1], 0.5)
-    ax.set_xticks(ticks[0])
-    ax.set_yticks(ticks[1])
+    ax.set_xticks(np.arange(np.ceil(2 * low[0]) / 2, high[0], 0.5))
+    ax.set_yticks(np.arange(np.ceil(2 * low[1]) / 2, high[1], 0.5))
     ax.set(xlabel="x (maze units; a corridor cell is 1 wide)", ylabel="y")
-    ax.legend(loc="lower left", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(-0.02, -0.16), ncol=2, fontsize=7, frameon=False)
     ax.set_title(f"one OMEGA selection: {ok.sum()} of {len(q)} candidates achievable", fontsize=9)
     fig.tight_layout()
     return fig
 
 
-def push_esm(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10, until: int = 80_000):
-    """Notebook 04's look at ESM on push from the stored runs (``data/fig2/TASK/successor-esm``):
-    left, the effective rank of Psi and the median cosine similarity F per seed over env steps
-    (progress.csv psi_rank, psi_F_p50); right, per selector on the successor critic, the share of
-    the behaviour goals (rollouts.csv, after ``warmup`` episodes) that a rollout reached, and the
-    share that lie below the table (z < 0.40 m: a block knocked to the floor), over the rollouts
-    that end within the first ``until`` env steps (the budget every run holds; the HER runs go on
-    to 150,000). Returns the figure and {method: (reached, below) per seed}."""
+def _rollout_shares(path: Path, warmup: int, until: int) -> tuple[float, float] | None:
+    """(reached, below the table) over the rollouts of one rollouts.csv after ``warmup`` episodes
+    that end within ``until`` env steps; None when there are none."""
+    rows = list(csv.DictReader(open(path)))
+    steps = np.cumsum([int(r["length"]) for r in rows])
+    rows = [r for r, s in zip(rows, steps) if int(r["episode"]) >= warmup and s <= until]
+    if not rows:
+        return None
+    return (float(np.mean([float(r["reached"]) for r in rows])), float(np.mean([float(r["bg_2"]) < 0.40 for r in rows])))
+
+
+def push_goal_shares(data: str | Path = DATA, task: str = "fetch-push", warmup: int = 10, until: int = 80_000):
+    """Notebook 04's look at where the selectors' goals lie on push (``data/fig2/TASK/successor-*``,
+    every selector on the successor critic): per selector, the share of its behaviour goals
+    (rollouts.csv, after ``warmup`` episodes) that its rollout reached, and the share that lie below
+    the table (z < 0.40 m: a block knocked to the floor), over the rollouts that end within the
+    first ``until`` env steps (the budget every run holds; the HER runs go on to 150,000); bars
+    the median over seeds, dots the seeds. Returns the figure and {method: [(reached, below) per seed]}."""
     folder = Path(data) / "fig2" / task
-    seeds = sorted((folder / "successor-esm").glob("seed*/progress.csv"))
-    if not seeds:
-        raise FileNotFoundError(f"no ESM runs under {folder / 'successor-esm'}")
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.0))
-    twin = left.twinx()
-    for n, path in enumerate(seeds):
-        rows = [r for r in csv.DictReader(open(path)) if float(r["env_steps"]) <= until]
-        x = np.array([float(r["env_steps"]) for r in rows])
-        left.plot(x, [float(r["psi_rank"]) for r in rows], color="k", lw=1, alpha=0.8,
-                  label="effective rank of \u03a8" if n == 0 else None)
-        twin.plot(x, [float(r["psi_F_p50"]) for r in rows], color="0.55", lw=1, ls="--", alpha=0.9,
-                  label="median F" if n == 0 else None)
-    left.set(xlabel="env steps", ylabel="effective rank of \u03a8 (of 64 dimensions; 1 = one direction)", ylim=(0, 4.5))
-    twin.set(ylabel="median cosine similarity F", ylim=(0.9, 1.005))
-    left.axhline(1, color="k", ls=":", lw=0.8)
-    lines = left.get_legend_handles_labels(), twin.get_legend_handles_labels()
-    left.legend(lines[0][0] + lines[1][0], lines[0][1] + lines[1][1], loc="lower right", fontsize=7)
-    left.set_title(f"ESM on {task}: psi of {len(seeds)} seeds (one line each)", fontsize=9)
     shares = {}
     for m in ("successor-her", "successor-achieved", "successor-omega", "successor-esm"):
-        per_seed = []
-        for path in sorted((folder / m).glob("seed*/rollouts.csv")):
-            rows = list(csv.DictReader(open(path)))
-            steps = np.cumsum([int(r["length"]) for r in rows])
-            rows = [r for r, s in zip(rows, steps) if int(r["episode"]) >= warmup and s <= until]
-            if rows:
-                per_seed.append((float(np.mean([float(r["reached"]) for r in rows])),
-                                 float(np.mean([float(r["bg_2"]) < 0.40 for r in rows]))))
+        per_seed = [v for v in (_rollout_shares(p, warmup, until) for p in sorted((folder / m).glob("seed*/rollouts.csv")))
+                    if v is not None]
         if per_seed:
             shares[m] = per_seed
+    if not shares:
+        raise FileNotFoundError(f"no successor-critic runs with a rollouts.csv under {folder}")
+    fig, ax = plt.subplots(figsize=(6.2, 3.8))
     for i, (m, per_seed) in enumerate(shares.items()):
         look = style(m)
-        for j, (what, offset) in enumerate((("reached", -0.18), ("below the table", 0.18))):
+        for j, offset in enumerate((-0.18, 0.18)):
             values = [s[j] for s in per_seed]
-            right.bar(i + offset, np.median(values), width=0.34, color=look["color"], alpha=0.9 if j == 0 else 0.45,
-                      edgecolor="k", hatch=None if j == 0 else "//")
-            right.scatter(np.full(len(values), i + offset), values, s=10, c="k", zorder=3)
+            ax.bar(i + offset, np.median(values), width=0.34, color=look["color"], alpha=0.9 if j == 0 else 0.45,
+                   edgecolor="k", hatch=None if j == 0 else "//")
+            ax.scatter(np.full(len(values), i + offset), values, s=10, c="k", zorder=3)
             if np.median(values) == 0:  # a zero bar is invisible: say so
-                right.text(i + offset, 0.01, "0 %", ha="center", va="bottom", fontsize=7)
-    right.set_xticks(range(len(shares)), [style(m)["label"].replace(" (successor)", "") for m in shares], fontsize=8)
+                ax.text(i + offset, 0.01, "0 %", ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(range(len(shares)), [style(m)["label"].replace(" (successor)", "") for m in shares], fontsize=8)
     from matplotlib.patches import Patch
-    right.legend(handles=[Patch(facecolor="0.6", edgecolor="k", label="reached by its rollout"),
-                          Patch(facecolor="0.6", alpha=0.45, hatch="//", edgecolor="k",
-                                label="below the table (block on the floor)")], fontsize=7, loc="upper left")
-    right.set(ylabel="share of behaviour goals (median bar, dots: seeds)", ylim=(0, 1))
-    right.set_title(f"behaviour goals after the warm-up, first {until:,} env steps", fontsize=9)
+    ax.legend(handles=[Patch(facecolor="0.6", edgecolor="k", label="reached by its rollout"),
+                       Patch(facecolor="0.6", alpha=0.45, hatch="//", edgecolor="k",
+                             label="below the table (block on the floor)")], fontsize=7, loc="upper left")
+    ax.set(ylabel="share of behaviour goals\n(bar: median of seeds; dots: seeds)", ylim=(0, 1))
+    ax.set_title(f"{task}, every selector on the successor critic: behaviour goals after the warm-up,\n"
+                 f"first {until:,} env steps, {seeds_text({m: (None, None, len(v)) for m, v in shares.items()})} each",
+                 fontsize=9)
     fig.tight_layout()
     return fig, shares
+
+
+def push_psi_rank(data: str | Path = DATA, task: str = "fetch-push", until: int = 80_000):
+    """Notebook 04's look at ESM's psi on push (``data/fig2/TASK/successor-esm``): the effective
+    rank of Psi over 256 buffer transitions (progress.csv psi_rank; 1 = every row one direction)
+    against env steps up to ``until``, one line and colour per seed."""
+    seeds = sorted((Path(data) / "fig2" / task / "successor-esm").glob("seed*/progress.csv"))
+    if not seeds:
+        raise FileNotFoundError(f"no ESM runs under {Path(data) / 'fig2' / task / 'successor-esm'}")
+    fig, ax = plt.subplots(figsize=(6.2, 3.6))
+    for n, path in enumerate(seeds):
+        rows = [r for r in read_progress(path) if r["env_steps"] <= until]
+        ax.plot([r["env_steps"] for r in rows], [r["psi_rank"] for r in rows], color=plt.cm.Dark2(n % 8), lw=1.5,
+                label=path.parent.name.replace("seed", "seed "))
+    ax.axhline(1, color="k", ls=":", lw=0.8)
+    ax.text(0.01 * until, 0.95, "1: every row of \u03a8 one direction", ha="left", va="top", fontsize=7, color="0.3")
+    ax.set(xlabel="env steps", ylabel="effective rank of \u03a8 (of 64 dimensions)", xlim=(0, until))
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    ax.set_title(f"ESM on {task}, successor critic: how many directions psi spreads over", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def live_push_goals(runs: dict):
+    """Notebook 04's picture of the optional live runs, one panel per selector (``runs``: {name:
+    run folder}): the block positions the run's buffer holds (grey) and the behaviour goals after
+    the warm-up (rollouts.csv), seen from above; goals at the same block position (to 1 cm) are
+    drawn once, the marker's area growing with their number, so that no goal hides another."""
+    from .runs import read_rollouts
+    from .successor import load_run
+
+    fig, axes = plt.subplots(1, len(runs), figsize=(3.1 * len(runs), 3.6), sharex=True, sharey=True, squeeze=False)
+    for ax, (name, run_dir) in zip(axes[0], runs.items()):
+        config, _, buffer = load_run(run_dir)
+        look = style(f"{config.critic}-{name}")
+        rows = [r for r in read_rollouts(Path(run_dir) / "rollouts.csv") if r["episode"] >= config.selector_warmup]
+        ag = np.concatenate([buffer.ag[i, : buffer.length[i] + 1] for i in range(len(buffer))])
+        ax.scatter(ag[:, 0], ag[:, 1], s=2, c="0.8")
+        bg = np.array([[r["bg_0"], r["bg_1"]] for r in rows]).reshape(-1, 2)
+        where, counts = np.unique(np.round(bg, 2), axis=0, return_counts=True)
+        ax.scatter(*where.T, s=14 * counts, color=look["color"], alpha=0.75, edgecolors="k", linewidths=0.4)
+        for (x, y), k in zip(where, counts):
+            if k > 1:
+                ax.annotate(str(k), (x, y), xytext=(5, 4), textcoords="offset points", fontsize=7)
+        ax.set_title(f"{look['label']}:\n{len(bg)} goals at {len(where)} positions", fontsize=8)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=7)
+    axes[0, 0].set_ylabel("y (m)", fontsize=8)
+    fig.text(0.5, 0.0, "grey: block positions in the buffer; coloured: behaviour goals after the warm-up "
+             "(numbers: goals at one position)", ha="center", va="bottom", fontsize=7, color="0.3")
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
+    return fig
+
+
+def eq6_on_maze(selections: dict, task: str, start):
+    """Notebook 03's picture of Alg. 2 on stored agents, one panel per agent (``selections``:
+    {name: (esm, buffer)}, ``esm`` as ``goals.successor_matching`` returns it): the candidate goals
+    coloured by their Eq. (6) score (one colour range for every panel), the x-y states of U (black
+    circles) and the chosen goals (red stars, numbered best first; the numbers sit on the far side
+    of the stars from ``start``, since the stars overlap); the S and G labels on a white ground."""
+    every = np.concatenate([esm["scores"] for esm, _ in selections.values()])
+    norm = plt.Normalize(every.min(), every.max())
+    fig, axes = plt.subplots(1, len(selections), figsize=(5.0 * len(selections) + 0.8, 4.6), squeeze=False)
+    for ax, (name, (esm, buffer)) in zip(axes[0], selections.items()):
+        draw_maze(ax, task)
+        for label in ax.texts:  # S and G above the points, legible on any colour
+            label.set_zorder(6)
+            label.set_bbox(dict(boxstyle="round,pad=0.12", fc="w", ec="none", alpha=0.9))
+        order = np.argsort(esm["scores"])  # the highest scores drawn last, on top
+        sc = ax.scatter(*esm["candidates"][order].T, s=12, c=esm["scores"][order], cmap="viridis", norm=norm)
+        k, k_g = len(esm["U"]), len(esm["goals"])
+        states = buffer.obs[esm["ep"][esm["U"]], esm["t"][esm["U"]], :2]  # x-y: the first two observation entries
+        ax.scatter(*states.T, s=40, facecolors="none", edgecolors="k", label=f"U, k = {k}")
+        ax.scatter(*esm["goals"].T, s=160, marker="*", c="tab:red", edgecolors="w", zorder=4,
+                   label=f"chosen, k_g = {k_g} (numbered)")
+        away = esm["goals"].mean(axis=0) - np.asarray(start)
+        away = away / max(np.linalg.norm(away), 1e-9)
+        side = np.array([-away[1], away[0]])
+        for rank, (x, y) in enumerate(esm["goals"], 1):
+            dx, dy = 34 * away + 16 * (rank - (k_g + 1) / 2) * side
+            ax.annotate(str(rank), (x, y), xytext=(dx, dy), textcoords="offset points", fontsize=8, color="tab:red",
+                        weight="bold", ha="center", va="center", zorder=7,
+                        bbox=dict(boxstyle="circle,pad=0.15", fc="w", ec="tab:red", lw=0.6),
+                        arrowprops=dict(arrowstyle="-", color="tab:red", lw=0.6))
+        ax.set_title(f"psi {name}: {len(esm['scores'])} candidate goals by score", fontsize=9)
+        ax.legend(loc="lower left", fontsize=7)
+    fig.colorbar(sc, ax=axes[0], fraction=0.03, label="Eq. (6) score (one range for every panel)")
+    return fig
 
 
 def psi_rank(data: str | Path = DATA, task: str = FIG2_TASK, sweep: str = "psi-collapse"):

@@ -440,7 +440,23 @@ def test_moved_shares_measures_what_moved_share_derives():
         assert abs(exercises.moved_share(reward == 1, away, moved[ep], w) - value) < 0.03
 
 
-FALLBACKS_03_04 = {"check_eq6_goals": "eq6_goals", "check_omega_pick": "omega_pick",
+def test_phi_goal_choice_check():
+    exercises.check_phi_goal_choice(solution("03", "my_phi_goal_choice"))
+    for same in ("B", "(b)", " b "):
+        exercises.check_phi_goal_choice(lambda: same)
+    assert exercises.check_phi_goal_choice.fallback is exercises.phi_goal_choice
+    with pytest.raises(AssertionError, match="switches off"):
+        exercises.check_phi_goal_choice(exercises.phi_goal_choice)
+    with pytest.raises(AssertionError, match="switches off"):
+        exercises.check_phi_goal_choice(lambda: exercises.phi_goal_choice())
+    for letter in ("a", "c", "d"):  # each wrong choice gets its own hint
+        with pytest.raises(AssertionError, match=re.escape(exercises.PHI_GOAL_HINTS[letter][:30])):
+            exercises.check_phi_goal_choice(lambda: letter)
+    for wrong in (lambda: "e", lambda: "bc", lambda: 2, lambda: None):
+        fails(exercises.check_phi_goal_choice, wrong)
+
+
+FALLBACKS_03_04 = {"check_eq6_goals": "eq6_goals", "check_phi_goal_choice": "phi_goal_choice", "check_omega_pick": "omega_pick",
                    "check_her_relabel": "her_relabel", "check_moved_probabilities": "moved_probabilities",
                    "check_moved_share": "moved_share"}
 
@@ -467,7 +483,7 @@ def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
                                             ("01", "my_first_reach_scores"),
                                             ("02", "my_bootstrap_target"), ("02", "my_td_head_gradients"),
-                                            ("03", "my_eq6_goals"), ("03", "my_omega_pick"),
+                                            ("03", "my_eq6_goals"), ("03", "my_phi_goal_choice"), ("03", "my_omega_pick"),
                                             ("04", "my_her_relabel"), ("04", "my_moved_share")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
     fn = stub(notebook, name)

@@ -362,17 +362,17 @@ def test_successor_panel_leaves_esm_earlier_minibatch_runs_to_the_left_panel(tmp
     assert "ESM variant" not in right.get_title()  # no esm-relative runs here
 
 
-def test_selection_lite_draws_the_papers_comparison_in_two_panels(tmp_path):
+def test_selection_lite_draws_one_small_panel_per_method_and_figure(tmp_path):
     from esm_lite.figures import selection_lite
-    fake_fig2_data(tmp_path, methods=("uvfa-her", "successor-esm", "successor-her"))
+    fake_fig2_data(tmp_path, methods=("successor-esm", "uvfa-her", "successor-her"))
     fig = selection_lite(data=tmp_path, task="point-medium")
-    assert len([ax for ax in fig.axes if ax.get_lines()]) == 2
-    for ax in fig.axes:
-        labels = [line.get_label() for line in ax.get_lines()]
-        assert labels == ["ESM (successor) (3 seeds)", "HER (UVFA) (3 seeds)"]  # HER on the successor critic left out
-        assert len({line.get_color() for line in ax.get_lines()}) == 2
-    assert "Fig. 2" in fig.axes[0].get_title() and "Fig. 4" in fig.axes[1].get_title()
-    assert not fig._suptitle  # no title over the panels' own
+    panels = [ax for ax in fig.axes if ax.get_lines()]
+    assert len(panels) == 4  # 2 rows (Fig. 2, Fig. 4) x 2 methods: HER on the successor critic left out
+    labels = [[line.get_label() for line in ax.get_lines()] for ax in panels]
+    assert labels == [["HER (UVFA) (3 seeds)"], ["ESM (successor) (3 seeds)"]] * 2  # the baselines first, one curve each
+    assert "Fig. 2" in panels[0].get_ylabel() and "Fig. 4" in panels[2].get_ylabel()
+    assert panels[0].get_title().startswith("HER (UVFA)") and panels[1].get_title().startswith("ESM (successor)")
+    assert not fig._suptitle
 
 
 def test_push_exploration_draws_every_selector_on_the_successor_critic_to_a_common_budget(tmp_path):
@@ -391,11 +391,10 @@ def test_push_exploration_draws_every_selector_on_the_successor_critic_to_a_comm
         push_exploration(data=tmp_path / "none")
 
 
-def test_push_esm_draws_psi_per_seed_and_the_share_of_goals_reached_and_below_the_table(tmp_path):
-    from esm_lite.figures import push_esm
+def fake_push_esm_runs(root):
     for name in ("successor-her", "successor-esm"):
         for seed in range(2):
-            folder = tmp_path / "fig2" / "fetch-push" / name / f"seed{seed}"
+            folder = root / "fig2" / "fetch-push" / name / f"seed{seed}"
             folder.mkdir(parents=True)
             with open(folder / "progress.csv", "w", newline="") as fh:
                 fh.write("epoch,env_steps,psi_rank,psi_F_p50\n1,1000,3.0,0.99\n2,2000,1.1,1.0\n")
@@ -403,15 +402,60 @@ def test_push_esm_draws_psi_per_seed_and_the_share_of_goals_reached_and_below_th
                 fh.write("episode,epoch,length,reached,bg_0,bg_1,bg_2\n")
                 for e, (reached, z) in enumerate([(0, 0.42), (0, 0.42), (1, 0.42), (0, 0.025), (0, 0.42), (0, 0.42)]):
                     fh.write(f"{e},1,50,{reached},1.3,0.7,{z if name == 'successor-esm' else 0.42}\n")
-    fig, shares = push_esm(data=tmp_path, warmup=2)
+
+
+def test_push_goal_shares_gives_the_share_of_goals_reached_and_below_the_table(tmp_path):
+    from esm_lite.figures import push_goal_shares
+    fake_push_esm_runs(tmp_path)
+    fig, shares = push_goal_shares(data=tmp_path, warmup=2)
     assert list(shares) == ["successor-her", "successor-esm"]
     assert shares["successor-esm"] == [(0.25, 0.25), (0.25, 0.25)] and shares["successor-her"][0] == (0.25, 0.0)
-    _, cut = push_esm(data=tmp_path, warmup=2, until=200)  # the rollouts that end by 200 env steps: episodes 2 and 3
+    _, cut = push_goal_shares(data=tmp_path, warmup=2, until=200)  # the rollouts that end by 200 env steps: episodes 2, 3
     assert cut["successor-esm"] == [(0.5, 0.5), (0.5, 0.5)] and cut["successor-her"][0] == (0.5, 0.0)
-    left = fig.axes[0]
-    assert len(left.get_lines()) == 2 + 1  # psi_rank per seed and the dotted rank 1 (F is on the twin axis)
+    (ax,) = fig.axes
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["HER", "ESM"]
     with pytest.raises(FileNotFoundError):
-        push_esm(data=tmp_path / "none")
+        push_goal_shares(data=tmp_path / "none")
+
+
+def test_push_psi_rank_draws_the_rank_alone_one_colour_per_seed(tmp_path):
+    from esm_lite.figures import push_psi_rank
+    fake_push_esm_runs(tmp_path)
+    fig = push_psi_rank(data=tmp_path, until=1500)
+    (ax,) = fig.axes  # no twin axis
+    seeds = [line for line in ax.get_lines() if line.get_label().startswith("seed")]
+    assert [line.get_label() for line in seeds] == ["seed 0", "seed 1"]
+    assert len({tuple(np.atleast_1d(line.get_color())) for line in seeds}) == 2
+    assert all(list(line.get_xdata()) == [1000.0] for line in seeds)  # cut at until
+    with pytest.raises(FileNotFoundError):
+        push_psi_rank(data=tmp_path / "none")
+
+
+def test_eq6_on_maze_numbers_the_chosen_goals_and_keeps_S_legible():
+    from esm_lite.figures import eq6_on_maze
+    from esm_lite.tasks import get_task
+
+    rng, start = np.random.default_rng(0), get_task("point-smaze").cell_xy("r")
+
+    class Buffer:
+        obs = rng.normal(size=(3, 5, 4))
+
+    def esm(shift):
+        candidates = start + rng.normal(scale=0.5, size=(20, 2))
+        scores = rng.normal(size=20) + shift
+        chosen = np.argsort(-scores)[:3]
+        return dict(candidates=candidates, scores=scores, ep=rng.integers(3, size=10), t=rng.integers(5, size=10),
+                    U=np.arange(4), goals=candidates[chosen])
+    fig = eq6_on_maze({"spread": (esm(0.0), Buffer()), "collapsed": (esm(5.0), Buffer())}, "point-smaze", start)
+    panels = [ax for ax in fig.axes if ax.get_title().startswith("psi")]
+    assert [ax.get_title().split(":")[0] for ax in panels] == ["psi spread", "psi collapsed"]
+    for ax in panels:
+        numbers = [t.get_text() for t in ax.texts if t.get_text().isdigit()]
+        assert numbers == ["1", "2", "3"]
+        s_label = next(t for t in ax.texts if t.get_text() == "S")
+        assert s_label.get_zorder() > max(c.get_zorder() for c in ax.collections) and s_label.get_bbox_patch() is not None
+    colours = [ax.collections[0].norm for ax in panels]
+    assert colours[0].vmin == colours[1].vmin and colours[0].vmax == colours[1].vmax  # one colour range
 
 
 def test_omega_selection_zooms_to_the_candidates_and_the_start(tmp_path):
@@ -428,5 +472,5 @@ def test_omega_selection_zooms_to_the_candidates_and_the_start(tmp_path):
     assert ax.get_xlim()[0] <= 0.5 and ax.get_xlim()[1] >= 1.0 and ax.get_ylim()[0] <= -2.0
     assert "x" in ax.get_xlabel() and ax.get_ylabel() == "y"
     labels = ax.get_legend_handles_labels()[1]
-    assert "start S" in labels and "1 unit from S" in labels and "OMEGA's pick" in labels
+    assert "start S" in labels and "OMEGA's pick" in labels and len(labels) == 4
     assert "2 of 3 candidates achievable" in ax.get_title()
