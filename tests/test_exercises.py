@@ -192,9 +192,30 @@ def test_raw_heads_prediction_is_printed_not_graded(capsys):
     assert "not as predicted" in out and "not recorded" in out and out.count("\n") == 3
 
 
+def test_next_target_choice_check():
+    exercises.check_next_target_choice(solution("02", "my_next_target_choice"))
+    for same in ("B", "(b)", " b "):
+        exercises.check_next_target_choice(lambda: same)
+    assert exercises.check_next_target_choice.fallback is exercises.next_target_choice
+    with pytest.raises(AssertionError, match="switches off"):  # the package's own answer is not the student's
+        exercises.check_next_target_choice(exercises.next_target_choice)
+    with pytest.raises(AssertionError, match="switches off"):
+        exercises.check_next_target_choice(lambda: exercises.next_target_choice())
+    hints = set()
+    for letter in ("a", "c", "d"):  # each wrong choice gets its own hint, which does not name the answer
+        hint = exercises.NEXT_TARGET_HINTS[letter]
+        assert "(b)" not in hint and "behaviour" not in hint
+        hints.add(hint)
+        with pytest.raises(AssertionError, match=re.escape(hint[:30])):
+            exercises.check_next_target_choice(lambda: letter)
+    assert len(hints) == 3
+    for wrong in (lambda: "e", lambda: "bc", lambda: 2, lambda: None):
+        fails(exercises.check_next_target_choice, wrong)
+
+
 FALLBACKS_01_02 = {"check_td_sr_update": "td_sr_update", "check_select_diverse": "select_diverse",
                    "check_first_reach_scores": "first_reach_scores", "check_bootstrap_target": "bootstrap_target",
-                   "check_td_head_gradients": "td_head_gradients"}
+                   "check_td_head_gradients": "td_head_gradients", "check_next_target_choice": "next_target_choice"}
 
 
 def test_a_stub_gets_the_checks_fallback_and_no_check_cell_of_01_02_names_it():
@@ -482,7 +503,7 @@ def test_no_check_cell_of_03_04_names_the_function_that_solves_its_exercise():
 
 @pytest.mark.parametrize("notebook, name", [("01", "my_td_sr_update"), ("01", "my_select_diverse"),
                                             ("01", "my_first_reach_scores"),
-                                            ("02", "my_bootstrap_target"), ("02", "my_td_head_gradients"),
+                                            ("02", "my_bootstrap_target"), ("02", "my_td_head_gradients"), ("02", "my_next_target_choice"),
                                             ("03", "my_eq6_goals"), ("03", "my_phi_goal_choice"), ("03", "my_omega_pick"),
                                             ("04", "my_her_relabel"), ("04", "my_moved_share")])
 def test_student_stub_raises_and_the_reference_takes_over(notebook, name, capsys):
