@@ -371,12 +371,17 @@ def phi_goal_choice() -> str:
 
 @falls_back_to(phi_goal_choice)
 def check_phi_goal_choice(choose) -> None:
-    """``choose()`` returns one letter, the choice of notebook 03's exercise 2 ("what decides the
-    top k_g goals when phi ignores the state?"); "B", "(b)" and " b " count as "b"."""
+    """``choose()`` returns a letter, the choice of notebook 03's exercise 2 ("what decides the
+    top k_g goals when phi ignores the state?"), and a one-line reason, ``("b", "because ...")``;
+    the reason is not graded, only asked for; "B", "(b)" and " b " count as "b"."""
     assert choose is not phi_goal_choice, ("you passed exercises.phi_goal_choice, the package's own answer, which the "
                                            "check switches off while it runs yours: return your letter")
     with _without("esm_lite.exercises.phi_goal_choice"):
         answer = choose()
+    assert isinstance(answer, tuple) and len(answer) == 2, \
+        f"return your letter and a one-line reason, e.g. (\"a\", \"because ...\"): got {answer!r}"
+    answer, why = answer
+    assert isinstance(why, str) and why.strip(), "write your one-line reason first (it is not graded)"
     letter = str(answer).strip().strip("()").strip().lower()
     assert letter in ("a", "b", "c", "d"), f"return one of the letters 'a', 'b', 'c', 'd', got {answer!r}"
     assert letter == phi_goal_choice(), f"({letter}) is not it. Hint: {PHI_GOAL_HINTS[letter]}"
@@ -575,6 +580,5 @@ def check_moved_share(solution) -> None:
             assert abs(float(yours) - want) <= 1e-6, (
                 f"moved_weight {w}, on made-up draws ({draws['in_moved'].mean():.0%} of them from moved episodes): "
                 f"{float(yours):.4f}, expected {want:.4f}. Hint: the weight changes how often each transition is "
-                "drawn, not its goal or its reward: how many draws does one draw from a moved episode now stand for, "
-                "and one from any other episode? Which draws belong in the share's denominator, and do all the "
-                "rewards of the moved episodes lie away from the start?")
+                "drawn, not its goal or its reward: how many draws does one draw from a moved episode now stand "
+                "for?")

@@ -459,37 +459,37 @@ def _by_selector(names) -> list[str]:
 
 
 def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
-    """Notebook 03's one figure of the stored runs, one small panel per method and row so that no
-    curve hides another: the paper's comparison (baselines on UVFA, ESM on the successor critic),
-    test success on the desired goal (top row, Fig. 2) and success at reaching the rollouts' own
-    behaviour goals (bottom row, Fig. 4), each panel the median over seeds and the 25th-75th
-    percentile band, from data/fig2/TASK/ (``curves_on_step_grid``)."""
+    """Notebook 03's one figure of the stored runs, two panels: test success on the desired goal
+    (left, Fig. 2) and success at reaching the rollouts' own behaviour goals (right, Fig. 4), each
+    with the median over seeds of the paper's comparison (baselines on UVFA, ESM on the successor
+    critic) in the registry's colours, each method with its own line style and marker so that
+    overlapping medians stay apart; no percentile bands (four overlap unreadably: docs/results/fig2.md
+    has them), from data/fig2/TASK/ (``curves_on_step_grid``)."""
     folder = Path(data) / "fig2" / task
-    rows = (("test_success", "Fig. 2: test success\n(the desired goal)"),
-            ("behavior_success", "Fig. 4: rollouts reaching\ntheir own behaviour goal"))
+    panels = (("test_success", "Fig. 2: test success (the desired goal)"),
+              ("behavior_success", "Fig. 4: rollouts reaching their own behaviour goal"))
     grids = {column: {m: c for m, c in curves_on_step_grid(folder, column).items()
-                      if m.startswith("uvfa-") or m == "successor-esm"} for column, _ in rows}
+                      if m.startswith("uvfa-") or m == "successor-esm"} for column, _ in panels}
     methods = _by_selector(grids["test_success"])
-    fig, axes = plt.subplots(2, len(methods), figsize=(2.8 * len(methods) + 0.8, 5.2), sharex=True, sharey=True,
-                             squeeze=False)
-    for r, (column, ylabel) in enumerate(rows):
-        for c, m in enumerate(methods):
-            ax, (x, v, n), look = axes[r, c], grids[column][m], style(m)
-            ax.fill_between(x, *np.percentile(v, [25, 75], axis=0), color=look["color"], alpha=0.25, lw=0)
-            ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, label=f"{look['label']} ({n} seeds)")
-            ax.set_ylim(-0.03, 1.03)
-            ax.set_xlim(left=0)
-            ax.grid(alpha=0.3)
-            if r == 0:
-                ax.set_title(f"{look['label']}, {n} seeds", fontsize=9)
-            if c == 0:
-                ax.set_ylabel(ylabel, fontsize=9)
-            if r == 1:
-                ax.set_xlabel("env steps", fontsize=8)
-            ax.tick_params(labelsize=7)
-    fig.text(0.5, 0.005, f"{task}: median over seeds (line) and 25th-75th percentile (band)", ha="center",
-             va="bottom", fontsize=8, color="0.3")
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    looks = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D")]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.9), sharey=True)
+    for ax, (column, title) in zip(axes, panels):
+        for i, m in enumerate(methods):
+            (x, v, n), look = grids[column][m], style(m)
+            linestyle, marker = looks[i % len(looks)]
+            ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, linestyle=linestyle, marker=marker,
+                    markevery=max(1, len(x) // 8), markersize=5, label=f"{look['label']} ({n} seeds)")
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_xlim(left=0)
+        ax.grid(alpha=0.3)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("env steps", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0].set_ylabel("median over seeds", fontsize=9)
+    axes[0].legend(fontsize=7, loc="upper left")
+    fig.text(0.5, 0.005, f"{task}: medians over seeds; the 25th-75th percentile bands are in docs/results/fig2.md",
+             ha="center", va="bottom", fontsize=8, color="0.3")
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     return fig
 
 
@@ -509,10 +509,18 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
     if not curves:
         raise FileNotFoundError(f"no successor-critic runs with a goal_moved column under {Path(data) / 'fig2' / task}")
     fig, ax = plt.subplots(figsize=(6.5, 4.8))
-    plot_median_band(ax, curves, "rollouts that moved the block")
+    for m, (x, v, n) in curves.items():  # solid medians, light bands: HER, ACHIEVED and ESM overlap
+        look = style(m)
+        ax.fill_between(x, *np.percentile(v, [25, 75], axis=0), color=look["color"], alpha=0.08, lw=0)
+        ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, linestyle="-", label=f"{look['label']} ({n} seeds)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("rollouts that moved the block")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     ax.set_xlim(0, until)
-    ax.set_title(f"{task}, every selector on the successor critic: median and 25-75th percentile\n"
-                 f"of {seeds_text(curves)}, each seed averaged over its last 5,000 env steps", fontsize=9)
+    ax.set_title(f"{task}, every selector on the successor critic: median (line) and 25-75th percentile\n"
+                 f"(light band) of {seeds_text(curves)}, each seed averaged over its last 5,000 env steps", fontsize=9)
     fig.tight_layout()
     return fig
 

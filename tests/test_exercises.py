@@ -464,7 +464,10 @@ def test_moved_shares_measures_what_moved_share_derives():
 def test_phi_goal_choice_check():
     exercises.check_phi_goal_choice(solution("03", "my_phi_goal_choice"))
     for same in ("B", "(b)", " b "):
-        exercises.check_phi_goal_choice(lambda: same)
+        exercises.check_phi_goal_choice(lambda: (same, "the terms regroup"))
+    for unreasoned in (lambda: "b", lambda: ("b", ""), lambda: ("b", None)):  # the reason is asked for, not graded
+        with pytest.raises(AssertionError, match="reason"):
+            exercises.check_phi_goal_choice(unreasoned)
     assert exercises.check_phi_goal_choice.fallback is exercises.phi_goal_choice
     with pytest.raises(AssertionError, match="switches off"):
         exercises.check_phi_goal_choice(exercises.phi_goal_choice)
@@ -472,8 +475,8 @@ def test_phi_goal_choice_check():
         exercises.check_phi_goal_choice(lambda: exercises.phi_goal_choice())
     for letter in ("a", "c", "d"):  # each wrong choice gets its own hint
         with pytest.raises(AssertionError, match=re.escape(exercises.PHI_GOAL_HINTS[letter][:30])):
-            exercises.check_phi_goal_choice(lambda: letter)
-    for wrong in (lambda: "e", lambda: "bc", lambda: 2, lambda: None):
+            exercises.check_phi_goal_choice(lambda: (letter, "a guess"))
+    for wrong in (lambda: ("e", "x"), lambda: ("bc", "x"), lambda: (2, "x"), lambda: None):
         fails(exercises.check_phi_goal_choice, wrong)
 
 

@@ -362,16 +362,20 @@ def test_successor_panel_leaves_esm_earlier_minibatch_runs_to_the_left_panel(tmp
     assert "ESM variant" not in right.get_title()  # no esm-relative runs here
 
 
-def test_selection_lite_draws_one_small_panel_per_method_and_figure(tmp_path):
+def test_selection_lite_draws_two_panels_of_medians_in_the_registry_colours(tmp_path):
     from esm_lite.figures import selection_lite
+    from esm_lite.methods import style
     fake_fig2_data(tmp_path, methods=("successor-esm", "uvfa-her", "successor-her"))
     fig = selection_lite(data=tmp_path, task="point-medium")
     panels = [ax for ax in fig.axes if ax.get_lines()]
-    assert len(panels) == 4  # 2 rows (Fig. 2, Fig. 4) x 2 methods: HER on the successor critic left out
-    labels = [[line.get_label() for line in ax.get_lines()] for ax in panels]
-    assert labels == [["HER (UVFA) (3 seeds)"], ["ESM (successor) (3 seeds)"]] * 2  # the baselines first, one curve each
-    assert "Fig. 2" in panels[0].get_ylabel() and "Fig. 4" in panels[2].get_ylabel()
-    assert panels[0].get_title().startswith("HER (UVFA)") and panels[1].get_title().startswith("ESM (successor)")
+    assert len(panels) == 2  # Fig. 2 and Fig. 4; HER on the successor critic left out
+    for ax in panels:
+        lines = ax.get_lines()
+        assert [line.get_label() for line in lines] == ["HER (UVFA) (3 seeds)", "ESM (successor) (3 seeds)"]
+        assert [line.get_color() for line in lines] == [style("uvfa-her")["color"], style("successor-esm")["color"]]
+        assert len({(line.get_linestyle(), line.get_marker()) for line in lines}) == 2  # overlapping medians apart
+        assert not ax.collections  # no bands
+    assert "Fig. 2" in panels[0].get_title() and "Fig. 4" in panels[1].get_title()
     assert not fig._suptitle
 
 
