@@ -255,7 +255,32 @@ def where_test(folder: str | Path, methods=None) -> str:
     return "\n".join(lines)
 
 
-ANALYSES = {"methods": method_table, "moved": moved, "collapse": collapse, "psi": psi, "where-u": where_u, "greedy": greedy,
+def seeds(folder: str | Path, methods=None) -> str:
+    """Per method and seed: the env steps run (and whether the run finished, is running or stopped), the
+    best test success, the first env step at test success 0.5 and at 0.9, and the success from fresh
+    resets where ``python -m esm_lite evaluate`` wrote one (final_test.json): each seed of a sweep,
+    for a comparison judged seed by seed (docs/results/fig3-factors-rule.md)."""
+    folder = Path(folder)
+    methods = methods or sorted(p.name for p in folder.iterdir() if p.is_dir() and any(p.glob("seed*/progress.csv")))
+    lines = ["| method | seed | env steps | best test success | first step at 0.5 | first step at 0.9 | fresh resets |",
+             "|---|---|---|---|---|---|---|"]
+    for method in methods:
+        for run in sorted((folder / method).glob("seed*"), key=lambda p: int(p.name[4:]) if p.name[4:].isdigit() else 0):
+            rows = read_progress(run / "progress.csv") if (run / "progress.csv").exists() else []
+            if not rows:
+                continue
+            status = json.loads((run / "config.json").read_text()).get("status", "")
+            state = "" if status == "finished" else " (running)" if status == "running" else " (stopped)"
+            first = {level: next((f"{int(r['env_steps']):,}" for r in rows if r["test_success"] >= level), "-")
+                     for level in (0.5, 0.9)}
+            fresh = run / "final_test.json"
+            fresh = f"{json.loads(fresh.read_text())['success']:.2f}" if fresh.exists() else "-"
+            lines.append(f"| {method} | {run.name[4:]} | {int(rows[-1]['env_steps']):,}{state} | "
+                         f"{max(r['test_success'] for r in rows):.1f} | {first[0.5]} | {first[0.9]} | {fresh} |")
+    return "\n".join(lines)
+
+
+ANALYSES = {"seeds": seeds, "methods": method_table, "moved": moved, "collapse": collapse, "psi": psi, "where-u": where_u, "greedy": greedy,
             "where-test": where_test}
 """``python -m esm_lite report FOLDER --analysis NAME``: name -> function(folder, methods=..., ...)."""
 

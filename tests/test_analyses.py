@@ -50,3 +50,15 @@ def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path):
     ends = cells.split("(the goal is 6)")[1].split()
     assert len(ends) == 10 and all(0 <= int(e.split(":")[1]) <= 6 for e in ends)
     assert analyse("where-test", tmp_path).splitlines()[0] == head  # every METHOD/seedK run under a folder
+
+
+def test_the_seed_table_reads_each_seed_of_the_matched_fig3():
+    table = analyse("seeds", DATA / "fig3-matched" / "fetch-push").splitlines()
+    rows = {tuple(c.strip() for c in line.split("|")[1:3]): line for line in table[2:]}
+    assert len(rows) == 6  # two critics, seeds 0-2
+    successor = rows[("successor-her_successor_batches=1", "0")]
+    cells = [c.strip() for c in successor.split("|")[1:-1]]
+    # the stored seed 0: 150k env steps, best 1.0, first 0.5 at 71,000, first 0.9 at 82,000, fresh resets 0.95
+    assert cells[2:] == ["150,000", "1.0", "71,000", "82,000", "0.95"]
+    uvfa = [c.strip() for c in rows[("uvfa-her_clip_uvfa=1", "1")].split("|")[1:-1]]
+    assert uvfa[4:6] == ["-", "-"]  # never reached 0.5 or 0.9
