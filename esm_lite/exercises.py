@@ -134,7 +134,8 @@ def check_td_sr_update(update) -> None:
 
 @falls_back_to(matching.select_diverse)
 def check_select_diverse(select) -> None:
-    """``select(F, k, first)`` is the greedy max-min order: from ``first``, add argmin_j max_{u in U} F[j, u]."""
+    """``select(F, k, first)`` is line 6 of Alg. 2: U in selection order, from ``first``, compared with the
+    package's selection on random similarity matrices, some with equal rows."""
     rng = np.random.default_rng(2)
     cases = []
     for _ in range(10):

@@ -102,9 +102,9 @@ def plot_goal_values(env: GridWorld, value_maps, titles):
     return fig
 
 
-def plot_similarity(F, U, order=None, groups=None, group_name: str = "room"):
-    """F as a heatmap; the rows and columns of U outlined in red and ticked U1, U2, ... in selection
-    order. ``order`` sorts the transitions (e.g. by room, then by position) so that the blocks
+def plot_similarity(F, U, order=None, groups=None, group_name: str = "room", outline_columns: bool = True):
+    """F as a heatmap; the rows (and, with ``outline_columns``, the columns) of U outlined in red and
+    ticked U1, U2, ... in selection order. ``order`` sorts the transitions (e.g. by room, then by position) so that the blocks
     show; ``groups`` (one integer label per transition, in the original order) draws a white line
     between consecutive groups and names each block "{group_name} {label + 1}" on the top axis."""
     F = np.asarray(F)
@@ -115,7 +115,8 @@ def plot_similarity(F, U, order=None, groups=None, group_name: str = "room"):
     U = np.asarray(U)
     for u in U:
         ax.add_patch(plt.Rectangle((-0.5, where[u] - 0.5), len(F), 1, fill=False, edgecolor="red", lw=1.0))
-        ax.add_patch(plt.Rectangle((where[u] - 0.5, -0.5), 1, len(F), fill=False, edgecolor="red", lw=1.0))
+        if outline_columns:
+            ax.add_patch(plt.Rectangle((where[u] - 0.5, -0.5), 1, len(F), fill=False, edgecolor="red", lw=1.0))
     ticks = np.argsort(where[U])
     ax.set_yticks(where[U][ticks], [f"U{i + 1}" for i in ticks], fontsize=7, color="red")
     ax.set_xticks([])
@@ -137,6 +138,25 @@ def plot_similarity(F, U, order=None, groups=None, group_name: str = "room"):
     fig.colorbar(image, ax=ax, fraction=0.046, label="cosine similarity $F_{ij}$")
     fig.tight_layout()
     return fig
+
+
+def four_rooms_of(env: GridWorld) -> np.ndarray:
+    """The room (0-3: upper left, upper right, lower left, lower right) of each state of the
+    ``four_rooms`` map. The doorways in the middle wall (column 6) count to the right rooms; the
+    horizontal walls are at row 6 on the left and row 7 on the right."""
+    rows, cols = env.cells.T
+    right = cols >= 6
+    bottom = np.where(right, rows >= 7, rows >= 6)
+    return 2 * bottom + right
+
+
+def plot_similarity_by_room(env: GridWorld, F, U, states):
+    """``plot_similarity`` for transitions sampled on ``four_rooms``: ``states`` (one per row of F) are
+    sorted by room, then by index, a white line separates the rooms, and only U's rows are outlined.
+    Returns the figure and the room (0-3) of each transition."""
+    room = four_rooms_of(env)[np.asarray(states)]
+    fig = plot_similarity(F, U, order=np.lexsort((states, room)), groups=room, outline_columns=False)
+    return fig, room
 
 
 def plot_selection(env: GridWorld, sampled_states, U_states, goal_states, scores,

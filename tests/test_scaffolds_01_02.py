@@ -1,6 +1,6 @@
 """The exercise cells of notebooks 01 and 02 that hand the learner a scaffold (the loop of Alg. 2's
-line 6, M(s_i, a_i, g_j) for Eq. (6) with the first-reach value, the normalised inputs of Eq. (3)'s
-target) and ask for the idea: with their solution lines replaced by a typical wrong answer, the
+line 6, M(s_i, a_i, g_j) and the indicator for Eq. (6) with the first-reach value, the normalised
+inputs, the target actor's action and Q-bar of Eq. (3)'s target) and ask for the idea: with their solution lines replaced by a typical wrong answer, the
 check fails; with the written-out solution, it passes."""
 import nbformat
 import numpy as np
@@ -38,8 +38,8 @@ def filled(notebook: str, name: str, answer: str | None = None):
 
 
 def test_the_scaffolds_leave_the_learner_only_the_idea():
-    for notebook, name, most in (("01", "my_select_diverse", 1), ("01", "my_first_reach_scores", 3),
-                                 ("02", "my_bootstrap_target", 5)):
+    for notebook, name, most in (("01", "my_select_diverse", 1), ("01", "my_first_reach_scores", 2),
+                                 ("02", "my_bootstrap_target", 2)):
         source = exercise_cell(notebook, name)
         block = source.split(editions.BEGIN)[1].split(editions.END)[0]
         code = [line for line in block.split("\n") if line.strip()]
@@ -60,14 +60,13 @@ def test_select_diverse_scaffold():
 
 def test_first_reach_scores_scaffold():
     exercises.check_first_reach_scores(filled("01", "my_first_reach_scores"))
-    right = ("at_goal = s_U[:, None] == candidates[None, :]", "Q_UG = (M_UG - at_goal) / (gamma * M[candidates, candidates])",
-             "return Q_UG.sum(axis=0)")
-    wrong = ((right[0], "Q_UG = M_UG / (gamma * M[candidates, candidates])", right[2]),           # the visit at time 0 kept
-             (right[0], "Q_UG = (M_UG - at_goal) / M[candidates, candidates]", right[2]),          # no discount
-             (right[0], "Q_UG = (M_UG - at_goal) / (gamma * M[s_U, s_U][:, None])", right[2]),     # the start's diagonal
-             ("at_goal = 1.0", right[1], right[2]),                                                # the indicator everywhere
-             (right[0], right[1], "return Q_UG.mean(axis=0)"),                                     # the mean over U
-             (right[0], right[1], "return Q_UG.sum(axis=1)"))                                      # summed over the goals
+    right = ("Q_UG = (M_UG - at_goal) / (gamma * M[candidates, candidates])", "return Q_UG.sum(axis=0)")
+    wrong = (("Q_UG = M_UG / (gamma * M[candidates, candidates])", right[1]),            # the visit at time 0 kept
+             ("Q_UG = (M_UG - at_goal) / M[candidates, candidates]", right[1]),           # no discount
+             ("Q_UG = (M_UG - at_goal) / (gamma * M[s_U, s_U][:, None])", right[1]),      # the start's diagonal
+             ("Q_UG = (M_UG - 1.0) / (gamma * M[candidates, candidates])", right[1]),     # the indicator everywhere
+             (right[0], "return Q_UG.mean(axis=0)"),                                      # the mean over U
+             (right[0], "return Q_UG.sum(axis=1)"))                                       # summed over the goals
     for answer in wrong:
         with pytest.raises(AssertionError):
             exercises.check_first_reach_scores(filled("01", "my_first_reach_scores", "\n".join(answer)))
@@ -75,23 +74,14 @@ def test_first_reach_scores_scaffold():
 
 def test_bootstrap_target_scaffold():
     exercises.check_bootstrap_target(filled("02", "my_bootstrap_target"))
-    pieces = {"s1": 's1 = states["next_obs"]',
-              "a1": "a1 = agent.actor_target(s1, g)",
-              "x1": 'x1 = states["next_obs" if phi_state == "current" else "next2_obs"]',
-              "q1": "q1 = (agent.critic_target.psi(s1, a1) * agent.critic_target.phi(x1, g)).sum(dim=-1)",
-              "y": "return (r + gamma * (1.0 - r) * q1).clamp(0.0, 1.0)"}
+    pieces = {"x1": 'x1 = states["next_obs" if phi_state == "current" else "next2_obs"]',
+              "y": "return (r + gamma * (1.0 - r) * q_bar(x1)).clamp(0.0, 1.0)"}
     mistakes = (("x1", 'x1 = states["next2_obs" if phi_state == "current" else "next_obs"]'),   # the readings swapped
                 ("x1", 'x1 = states["next_obs"]'),                                             # s' under both readings
                 ("x1", 'x1 = states["next2_obs"]'),                                            # s'' under both readings
-                ("a1", "a1 = agent.actor(s1, g)"),                                             # the online actor
-                ("a1", 'a1 = agent.actor_target(states["next2_obs"], g)'),                     # the action at s''
-                ("a1", "a1 = agent.tensor(batch['action'])"),                                  # the stored action
-                ("q1", "q1 = (agent.critic.psi(s1, a1) * agent.critic.phi(x1, g)).sum(dim=-1)"),  # the online critic
-                ("q1", 'q1 = (agent.critic_target.psi(states["next2_obs"], a1) * agent.critic_target.phi(x1, g)).sum(dim=-1)'),
-                ("q1", "q1 = (agent.critic_target.psi(s1, a1) * agent.critic_target.phi(x1, g)).mean(dim=-1)"),
-                ("y", "return (r + gamma * q1).clamp(0.0, 1.0)"),                              # no end at success
-                ("y", "return r + gamma * (1.0 - r) * q1"),                                    # not clipped
-                ("y", "return (r + (1.0 - r) * q1).clamp(0.0, 1.0)"))                          # no discount
+                ("y", "return (r + gamma * q_bar(x1)).clamp(0.0, 1.0)"),                       # no end at success
+                ("y", "return r + gamma * (1.0 - r) * q_bar(x1)"),                             # not clipped
+                ("y", "return (r + (1.0 - r) * q_bar(x1)).clamp(0.0, 1.0)"))                   # no discount
     for key, line in mistakes:
         answer = "\n".join(line if k == key else piece for k, piece in pieces.items())
         with pytest.raises(AssertionError):

@@ -158,3 +158,20 @@ def test_first_reach_from_sr_is_first_reach_q_for_every_goal(four_rooms):
                                Q[s_U, a_U][:, candidates].sum(axis=0))
     with pytest.raises(ValueError, match="M_sa must have shape"):
         tabular.first_reach_from_sr(M, M, gamma)
+
+
+def test_four_rooms_of_gives_each_room_a_label_and_the_figure_outlines_rows_only():
+    import matplotlib
+    matplotlib.use("Agg")
+    from esm_lite import matching, tabular_plots
+    env = tabular.gridworld("four_rooms")
+    room = tabular_plots.four_rooms_of(env)
+    assert room.shape == (env.n_states,) and set(room.tolist()) == {0, 1, 2, 3}
+    assert room[env.start] == 0                               # the start is in the upper-left room
+    rng = np.random.default_rng(0)
+    states = rng.integers(env.n_states, size=20)
+    F = matching.similarity_matrix(rng.random((20, 5)))
+    U = matching.select_diverse(F, 3, first=0)
+    fig, rooms = tabular_plots.plot_similarity_by_room(env, F, U, states)
+    assert np.array_equal(rooms, room[states])
+    assert len(fig.axes[0].patches) == len(U)                 # U's rows, not its columns
