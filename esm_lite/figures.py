@@ -463,7 +463,8 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
     (left, Fig. 2) and success at reaching the rollouts' own behaviour goals (right, Fig. 4), each
     with the median over seeds of the paper's comparison (baselines on UVFA, ESM on the successor
     critic) in the registry's colours, each method with its own line style and marker so that
-    overlapping medians stay apart; no percentile bands (four overlap unreadably: docs/results/fig2.md
+    overlapping medians stay apart (ESM on top with hollow markers: in Fig. 4 it lies on OMEGA's);
+    no percentile bands (four overlap unreadably: docs/results/fig2.md
     has them), from data/fig2/TASK/ (``curves_on_step_grid``)."""
     folder = Path(data) / "fig2" / task
     panels = (("test_success", "Fig. 2: test success (the desired goal)"),
@@ -477,8 +478,12 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
         for i, m in enumerate(methods):
             (x, v, n), look = grids[column][m], style(m)
             linestyle, marker = looks[i % len(looks)]
+            every = max(1, len(x) // 8)
+            # ESM's median lies on OMEGA's in Fig. 4: ESM on top, hollow larger markers half a step apart
+            on_top = dict(zorder=3, markerfacecolor="none", markeredgewidth=1.5, markersize=8,
+                          markevery=(every // 2, every)) if m == "successor-esm" else dict(markersize=5, markevery=every)
             ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, linestyle=linestyle, marker=marker,
-                    markevery=max(1, len(x) // 8), markersize=5, label=f"{look['label']} ({n} seeds)")
+                    label=f"{look['label']} ({n} seeds)", **on_top)
         ax.set_ylim(-0.03, 1.03)
         ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
@@ -487,7 +492,8 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
         ax.tick_params(labelsize=7)
     axes[0].set_ylabel("median over seeds", fontsize=9)
     axes[0].legend(fontsize=7, loc="upper left")
-    fig.text(0.5, 0.005, f"{task}: medians over seeds; the 25th-75th percentile bands are in docs/results/fig2.md",
+    fig.text(0.5, 0.005, f"{task}: medians over seeds (ESM drawn on top, hollow markers); "
+             "the 25th-75th percentile bands are in docs/results/fig2.md",
              ha="center", va="bottom", fontsize=8, color="0.3")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return fig

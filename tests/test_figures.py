@@ -374,6 +374,8 @@ def test_selection_lite_draws_two_panels_of_medians_in_the_registry_colours(tmp_
         assert [line.get_label() for line in lines] == ["HER (UVFA) (3 seeds)", "ESM (successor) (3 seeds)"]
         assert [line.get_color() for line in lines] == [style("uvfa-her")["color"], style("successor-esm")["color"]]
         assert len({(line.get_linestyle(), line.get_marker()) for line in lines}) == 2  # overlapping medians apart
+        her, esm = lines  # ESM on top, hollow markers: in Fig. 4 its median lies on OMEGA's
+        assert esm.get_zorder() > her.get_zorder() and esm.get_markerfacecolor() == "none"
         assert not ax.collections  # no bands
     assert "Fig. 2" in panels[0].get_title() and "Fig. 4" in panels[1].get_title()
     assert not fig._suptitle
