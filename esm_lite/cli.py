@@ -65,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "median over seeds of each run's last value of these progress.csv columns (e.g. farthest_cell)")
     rep.add_argument("--pool", action="store_true", help="with --interval: one row for the runs of equal settings "
                      "(but seed and budget) across the folders")
+    rep.add_argument("--fisher", action="store_true", help="with --interval, for exactly two settings: Fisher's "
+                     "exact test of the seeds each has reaching each level (read both to one budget with --until)")
     rep.add_argument("--analysis", default=None, help="instead, an analysis of the METHOD/seedK runs in the folder "
                      "(esm_lite.analyses): methods, moved, collapse, psi, where-u, greedy, where-test")
     rep.add_argument("--methods", nargs="+", default=None, help="with --analysis: the METHOD folders to read")
@@ -227,7 +229,7 @@ def report_command(args) -> int:
         return 0
     try:
         print(interval_report(args.folder, until=args.until, pool=args.pool, wall=args.wall,
-                              final=args.final) if args.interval
+                              final=args.final, fisher=args.fisher) if args.interval
               else report(args.folder[0], until=args.until))
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -161,6 +161,28 @@ def results_table(groups: dict[str, list[dict]], levels=LEVELS, level: float = 0
     return "\n".join(lines)
 
 
+def fisher_lines(groups: dict[str, list[dict]], levels=LEVELS) -> str:
+    """For exactly two settings: per test-success level, the seeds of each that reached it (as in
+    ``results_table``) and Fisher's exact test, two-sided, of that 2x2 table (``scipy.stats.fisher_exact``).
+    Read the runs to one budget first (``group_runs(..., until=N)``): a count at unequal budgets is not a comparison."""
+    from scipy.stats import fisher_exact
+
+    if len(groups) != 2:
+        raise ValueError(f"Fisher's test compares two settings, got {len(groups)}: {', '.join(groups) or 'none'}; "
+                         "give the folders of two settings (or --pool runs of equal settings into one)")
+    (name_a, runs_a), (name_b, runs_b) = groups.items()
+    budgets = sorted({r["env_steps"] for r in runs_a + runs_b})
+    lines = [f"Fisher's exact test, two-sided, seeds reaching each level ({name_a} against {name_b}; runs read to "
+             + (f"{budgets[0]:,}" if len(budgets) == 1 else f"{budgets[0]:,}-{budgets[-1]:,}: unequal budgets")
+             + " env steps):"]
+    for x in levels:
+        a = sum(r[f"steps_to_{x}"] is not None for r in runs_a)
+        b = sum(r[f"steps_to_{x}"] is not None for r in runs_b)
+        p = fisher_exact([[a, len(runs_a) - a], [b, len(runs_b) - b]])[1]
+        lines.append(f"- {x}: {a}/{len(runs_a)} against {b}/{len(runs_b)}, p = {p:.3g}")
+    return "\n".join(lines)
+
+
 def _width(settings: dict) -> str:
     """Layers x width of the networks; a critic of its own width (``critic_hidden``) is named apart."""
     width = f"{settings.get('layers', '?')}x{settings.get('hidden', '?')}"
@@ -246,7 +268,7 @@ def final_table(groups: dict[str, list[dict]], columns, confidence: float = 0.95
 
 
 def interval_report(folders, until: int | None = None, level: float = 0.95, pool: bool = False,
-                    wall: float | None = None, final=None) -> str:
+                    wall: float | None = None, final=None, fisher: bool = False) -> str:
     """Both tables of a results page for the runs under ``folders`` (read up to ``until`` env steps;
     ``pool``: see ``group_runs``), and which folders each setting's runs came from; with ``wall``,
     the wall-clock table (``wall_table``) at that test-success level instead; with ``final``, the
@@ -261,4 +283,4 @@ def interval_report(folders, until: int | None = None, level: float = 0.95, pool
     return (f"Results{note}; intervals: bootstrap {level:.0%} interval of the median over seeds "
             f"(esm_lite.stats.median_interval); a run that never reached a level counts as past the budget.\n\n"
             f"{results_table(groups, level=level)}\n\nSetup (config.json, progress.csv):\n\n{setup_table(groups)}\n\n"
-            f"Runs:\n{sources}")
+            f"Runs:\n{sources}" + (f"\n\n{fisher_lines(groups)}" if fisher else ""))

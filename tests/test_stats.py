@@ -8,7 +8,7 @@ import pytest
 
 from esm_lite.cli import main
 from esm_lite.runs import COLUMNS
-from esm_lite.stats import (group_runs, median_interval, results_table, seeds_text, setup_table,
+from esm_lite.stats import (fisher_lines, group_runs, median_interval, results_table, seeds_text, setup_table,
                             steps_cell, value_cell)
 
 
@@ -107,3 +107,18 @@ def test_final_table_reads_each_runs_last_value_of_a_column(tmp_path, capsys):
     write_run(tmp_path / "s" / "uvfa-her" / "seed1", 1, [0.0, 0.5])
     assert main(["report", str(tmp_path / "s"), "--interval", "--final", "test_success"]) == 0
     assert "| uvfa-her | 2 (0, 1) | 0.75 [0.50, 1.00] |" in capsys.readouterr().out
+
+
+def test_fisher_lines_test_two_settings_counts(tmp_path):
+    for seed in range(4):  # uvfa: no seed reaches 0.5; successor: every seed does, two reach 0.9
+        write_run(tmp_path / "f" / "uvfa-her" / f"seed{seed}", seed, [0.0, 0.1, 0.0])
+        write_run(tmp_path / "f" / "successor-her" / f"seed{seed}", seed, [0.0, 0.6, 0.9 if seed < 2 else 0.5])
+    groups = group_runs(tmp_path / "f")
+    text = fisher_lines(groups)
+    assert "- 0.5: 0/4 against 4/4, p = 0.0286" in text  # 2 / C(8, 4) = 2/70
+    assert "- 0.9: 0/4 against 2/4, p = 0.429" in text
+    assert "runs read to 3,000 env steps" in text
+    assert "- 0.5: 0/4 against 0/4, p = 1" in fisher_lines(group_runs(tmp_path / "f", until=1000))
+    with pytest.raises(ValueError, match="two settings"):
+        fisher_lines({"uvfa-her": groups["uvfa-her"]})
+    assert main(["report", str(tmp_path / "f"), "--interval", "--fisher"]) == 0
