@@ -86,3 +86,65 @@ def test_bootstrap_target_scaffold():
         answer = "\n".join(line if k == key else piece for k, piece in pieces.items())
         with pytest.raises(AssertionError):
             exercises.check_bootstrap_target(filled("02", "my_bootstrap_target", answer))
+
+
+# ----- the shape of notebooks 01 and 02: one lab of two parts -------------------------------------
+
+import re
+
+
+def cells(notebook: str):
+    path = next(p for p in editions.sources() if p.name.startswith(notebook))
+    return nbformat.read(path, as_version=4).cells
+
+
+def required(notebook: str):
+    """The cells before the notebook's "## Optional, not part of the lab"."""
+    all_cells = cells(notebook)
+    end = next(i for i, c in enumerate(all_cells) if c.cell_type == "markdown" and c.source.startswith("## Optional"))
+    return all_cells[:end]
+
+
+@pytest.mark.parametrize("notebook", ["01", "02"])
+def test_section_estimates_add_up_to_the_stated_total_and_fit_the_lab(notebook):
+    part = required(notebook)
+    stated = int(re.search(r"\(about (\d+) minutes", part[0].source).group(1))
+    estimates = [int(m.group(1)) for c in part if c.cell_type == "markdown"
+                 for m in re.finditer(r"\*Estimated time: (\d+) min", c.source)]
+    assert sum(estimates) == stated, f"{notebook}: the sections' estimates {estimates} add up to {sum(estimates)}, not {stated}"
+    assert 40 <= stated <= 45, f"{notebook}: the required part should take 40-45 minutes, not {stated}"
+    headings = [c for c in part if c.cell_type == "markdown" and c.source.startswith("## ")]
+    assert all("*Estimated time:" in c.source for c in headings), "every required section states its time"
+
+
+@pytest.mark.parametrize("notebook", ["01", "02"])
+def test_markdown_cells_are_short_and_required_exercises_have_checks(notebook):
+    for i, c in enumerate(cells(notebook)):
+        if c.cell_type == "markdown":
+            assert len(c.source.split()) <= 200, f"{notebook}[{i}] has {len(c.source.split())} words"
+    part = required(notebook)
+    exercises_ = [i for i, c in enumerate(part) if "exercise" in editions.tags(c)]
+    checks = [i for i, c in enumerate(part) if "check" in editions.tags(c)]
+    assert len(exercises_) >= 2 and len(checks) >= len(exercises_)
+    assert all(any(j > i for j in checks) for i in exercises_)
+
+
+def test_01_gives_no_exercise_away_before_its_check():
+    part = required("01")
+    check1 = next(i for i, c in enumerate(part) if "check_td_sr_update" in c.source)
+    check2 = next(i for i, c in enumerate(part) if "check_select_diverse" in c.source)
+    assert not any("by the sample" in c.source for c in part[:check1]), "Exercise 1's sampled target is given away"
+    assert not any("farthest" in c.source for c in part[:check2]), "Exercise 2's farthest-point rule is given away"
+    td = next(i for i, c in enumerate(part) if "td_successor_representation" in c.source)
+    assert "noise floor" in part[td + 1].source, "the TD error printed in Sec. 3 needs its reading"
+
+
+def test_02_asks_for_the_prediction_before_the_printout_that_answers_it():
+    part = required("02")
+    predict = next(i for i, c in enumerate(part) if "my_prediction = {" in c.source)
+    printout = next(i for i, c in enumerate(part) if "head_gradients(c * psi_b" in c.source)
+    assert predict < printout
+    assert not any("Answers to" in c.source for c in part)
+    why = [c for c in part if c.source.startswith("## ") and "Why (b)" in c.source]
+    assert len(why) == 1 and why[0].source.count("met at reset") == 0
+    assert sum("met at reset" in c.source for c in part) == 1, "the at-reset artefact is stated once"
