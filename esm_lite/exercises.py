@@ -22,7 +22,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
 | 02 | the free scale of Eq. (2): the TD gradients of both heads | ``check_td_head_gradients`` | ``td_head_gradients`` (torch autograd) |
 | 02 | what is wrong with the next-state target (one letter) | ``check_next_target_choice`` | ``next_target_choice`` |
-| 03 | Eq. (6) from the deep critic's two heads (given as arrays, ``phi_pairs``) | ``check_eq6_goals`` | ``eq6_goals`` (``matching.goal_scores``, ``matching.select_goals``) |
+| 03 | Eq. (6) from the deep critic's two heads: phi at the state the agent's ``phi_state`` names | ``check_eq6_goals`` | ``eq6_goals`` (``phi_pairs``, ``matching.goal_scores``, ``matching.select_goals``) |
 | 03 | what decides the top k_g goals when phi ignores the state (one letter) | ``check_phi_goal_choice`` | ``phi_goal_choice`` |
 | 03 (optional) | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
 | 04 | HER's future relabelling and its rewards | ``check_her_relabel`` | ``her_relabel`` (``EpisodeBuffer.future_steps``) |
@@ -62,11 +62,12 @@ def _without(*targets: str):
         yield
 
 
-def eq6_goals(psi_U, phi_UG, k_g: int):
-    """Notebook 03's exercise 1, the package's way: Eq. (6) scores of the candidates,
+def eq6_goals(agent, buffer, ep, t, psi_U, candidates, k_g: int):
+    """Notebook 03's exercise 1, the package's way: phi(s_i, g_j) of the successor critic at the
+    state phi reads (s_i, or s'_i with ``phi_state`` next: ``phi_pairs``), Eq. (6)'s scores
     sum_{i in U} psi_i^T phi(s_i, g_j) (``matching.goal_scores``), and the indices of the k_g
     highest, best first (``matching.select_goals``)."""
-    scores = matching.goal_scores(psi_U, phi_UG)
+    scores = matching.goal_scores(psi_U, phi_pairs(agent, buffer, ep, t, candidates))
     return scores, matching.select_goals(scores, k_g)
 
 
@@ -330,29 +331,55 @@ def check_next_target_choice(choose) -> None:
 
 @falls_back_to(eq6_goals)
 def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int = 1) -> None:
-    """``solution(psi_U, phi_UG, k_g)`` returns Eq. (6)'s scores (n_g,) and the indices of the k_g
-    highest, best first: on made-up heads whose phi differs from one state of U to the next, then on
-    psi and phi of ``agent`` at transitions and candidates of ``buffer``."""
+    """``solution(agent, buffer, ep, t, psi_U, candidates, k_g)`` builds phi(s_i, g_j) from the
+    critic's phi head at the state phi reads (``agent.settings.phi_state``: s_i, or s'_i when it is
+    "next"), and returns Eq. (6)'s scores (n_g,) and the indices of the k_g highest, best first:
+    on transitions and candidates of ``buffer``, with ``agent`` as it is and with a copy of it that
+    reads s'_i (or s_i, when ``agent`` reads s'_i), so that a fixed choice of state fails."""
     rng = np.random.default_rng(seed)
-    cases = [(rng.normal(size=(5, 6)), rng.normal(size=(5, 30, 6)), 4)]  # phi(s_i, g_j) differs with i
-    ep, t = buffer.sample_transitions(k, rng)
-    with torch.no_grad():
-        o = agent.tensor(agent.obs_norm.normalize(buffer.obs[ep, t]))
-        psi_U = agent.critic.psi(o, agent.tensor(buffer.actions[ep, t])).cpu().numpy()
-    for n_g, kg in ((40, k_g), (12, 3), (8, 8)):
-        cases.append((psi_U, phi_pairs(agent, buffer, ep, t, buffer.sample_achieved_goals(n_g, rng)), kg))
-    for psi, phi, kg in cases:
-        want, want_chosen = eq6_goals(psi, phi, kg)
+    flip = {"current": "next", "next": "current"}
+    other = _reading(agent, flip.get(agent.settings.phi_state, "next"))
+    cases = []
+    for who in (agent, other):
+        ep, t = buffer.sample_transitions(k, rng)
+        with torch.no_grad():
+            o = who.tensor(who.obs_norm.normalize(buffer.obs[ep, t]))
+            psi_U = who.critic.psi(o, who.tensor(buffer.actions[ep, t])).cpu().numpy()
+        if who is other:  # rows of other lengths than the unit heads' (psi_U is what the score uses, as given)
+            psi_U = psi_U * rng.uniform(0.5, 2.0, size=(k, 1))
+        for n_g, kg in ((40, k_g), (12, 3), (8, 8)):
+            cases.append((who, ep, t, psi_U, buffer.sample_achieved_goals(n_g, rng), kg))
+    for who, ep, t, psi, candidates, kg in cases:
+        want, want_chosen = eq6_goals(who, buffer, ep, t, psi, candidates, kg)
         with _without("esm_lite.goals.eq6_scores", "esm_lite.goals.successor_matching", "esm_lite.exercises.eq6_goals",
-                      "esm_lite.matching.goal_scores", "esm_lite.matching.select_goals"):
-            out = solution(psi.copy(), phi.copy(), kg)
+                      "esm_lite.exercises.phi_pairs", "esm_lite.matching.goal_scores",
+                      "esm_lite.matching.select_goals"):
+            out = solution(who, buffer, ep.copy(), t.copy(), psi.copy(), candidates.copy(), kg)
         assert isinstance(out, tuple) and len(out) == 2, "return two arrays: the scores and the indices of the chosen goals"
         scores, chosen = out
-        _same(scores, want, f"Eq. (6) scores of {phi.shape[1]} candidates (k = {len(psi)}). Hint: on the successor "
-                            "critic, Q(s_i, g_j, a_i) is a product of the two heads: which psi goes with which phi, and "
-                            "does Eq. (6) add up, average or take the best of U's values?", atol=1e-4)
+        scores = np.asarray(scores)
+        reads = who.settings.phi_state
+        if scores.shape == want.shape and reads in flip:
+            wrong_state = matching.goal_scores(psi, phi_pairs(_reading(who, flip[reads]), buffer, ep, t, candidates))
+            assert not np.allclose(scores, wrong_state, atol=1e-4) or np.allclose(wrong_state, want, atol=1e-4), \
+                (f"your scores are those of phi at the other state: this agent's phi_state is {reads!r}, so phi reads "
+                 f"{'s_i, buffer.obs[ep, t]' if reads == 'current' else 'the next state, buffer.obs[ep, t + 1]'}")
+        _same(scores, want, f"Eq. (6) scores of {len(candidates)} candidates (k = {len(psi)}, phi_state {reads!r}). "
+                            "Hint: phi's inputs are normalised (agent.inputs); each pair (i, j) needs phi at U's i-th "
+                            "state and the j-th candidate; Q(s_i, g_j, a_i) is psi_i . phi(s_i, g_j): does Eq. (6) "
+                            "add up, average or take the best of U's values?", atol=1e-4)
         assert np.array_equal(np.asarray(chosen), want_chosen), \
             f"goals {np.asarray(chosen).tolist()}, expected {want_chosen.tolist()}: the k_g HIGHEST scores, best first"
+
+
+def _reading(agent, phi_state: str):
+    """A shallow copy of ``agent`` whose settings name ``phi_state`` (the same networks)."""
+    import copy
+    import dataclasses
+
+    twin = copy.copy(agent)
+    twin.settings = dataclasses.replace(agent.settings, phi_state=phi_state)
+    return twin
 
 
 PHI_GOAL_HINTS = {

@@ -8,6 +8,7 @@ MPLBACKEND=Agg), so figures also show inline in a notebook.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import re
@@ -902,3 +903,20 @@ def save(fig, path: str | Path) -> Path:
 def provenance(run_dir: str | Path) -> dict:
     """The settings and sessions (command, commit, machine) stored with a run."""
     return json.loads((Path(run_dir) / "config.json").read_text())
+
+
+@contextlib.contextmanager
+def text_progress_bars():
+    """While open, ``train``'s progress bars are plain text on stdout (``tqdm.std``), not notebook
+    widgets: a saved notebook then shows where each bar ended (a widget saves only its first
+    state, 0 %). Notebooks 03 and 04 wrap their live runs in it."""
+    import functools
+    import sys
+    from unittest import mock
+
+    from tqdm import std
+
+    from . import train as training
+
+    with mock.patch.object(training, "tqdm", functools.partial(std.tqdm, file=sys.stdout, mininterval=1.0)):
+        yield

@@ -257,44 +257,65 @@ def maze_agent_and_buffer():
 def test_eq6_goals_check(maze_agent_and_buffer):
     agent, buffer = maze_agent_and_buffer
     exercises.check_eq6_goals(solution("03", "my_eq6_goals"), agent, buffer)
+    next_reader = exercises._reading(agent, "next")
+    exercises.check_eq6_goals(solution("03", "my_eq6_goals"), next_reader, buffer)
     with pytest.raises(AssertionError, match="switches off"):  # handing back the package's answer is no answer
         exercises.check_eq6_goals(exercises.eq6_goals, agent, buffer)
+    with pytest.raises(AssertionError, match="switches off"):  # so is the package's phi_pairs
+        exercises.check_eq6_goals(lambda a, b, ep, t, psi, c, kg: exercises.phi_pairs(a, b, ep, t, c), agent, buffer)
     assert exercises.check_eq6_goals.fallback is exercises.eq6_goals
 
-    def scored(rule):
-        def eq6(psi_U, phi_UG, k_g):
-            scores = rule(np.asarray(psi_U), np.asarray(phi_UG))
+    def heads(agent, buffer, ep, t, candidates, state="agent", normalise=True):
+        reads = agent.settings.phi_state if state == "agent" else state
+        obs = buffer.obs[ep, t + 1] if reads == "next" else buffer.obs[ep, t]
+        k, n_g = len(ep), len(candidates)
+        obs, goal = np.repeat(obs, n_g, axis=0), np.tile(candidates, (k, 1))
+        with torch.no_grad():
+            o, g = agent.inputs(obs, goal) if normalise else (agent.tensor(obs), agent.tensor(goal))
+            return agent.critic.phi(o, g).cpu().numpy().reshape(k, n_g, -1)
+
+    def scored(rule, **how):
+        def eq6(agent, buffer, ep, t, psi_U, candidates, k_g):
+            scores = rule(np.asarray(psi_U), heads(agent, buffer, ep, t, candidates, **how))
             return scores, np.argsort(-scores, kind="stable")[:k_g]
         return eq6
 
-    def lowest_first(psi_U, phi_UG, k_g):
-        scores = np.einsum("id,ijd->j", psi_U, phi_UG)
+    def summed(psi, phi):
+        return np.einsum("id,ijd->j", psi, phi)
+
+    def lowest_first(agent, buffer, ep, t, psi_U, candidates, k_g):
+        scores = summed(psi_U, heads(agent, buffer, ep, t, candidates))
         return scores, np.argsort(scores, kind="stable")[:k_g]
 
-    def one_short(psi_U, phi_UG, k_g):
-        scores = np.einsum("id,ijd->j", psi_U, phi_UG)
+    def one_short(agent, buffer, ep, t, psi_U, candidates, k_g):
+        scores = summed(psi_U, heads(agent, buffer, ep, t, candidates))
         return scores, np.argsort(-scores, kind="stable")[: k_g - 1]
 
-    def scores_only(psi_U, phi_UG, k_g):
-        return np.einsum("id,ijd->j", psi_U, phi_UG)
+    def scores_only(agent, buffer, ep, t, psi_U, candidates, k_g):
+        return summed(psi_U, heads(agent, buffer, ep, t, candidates))
 
-    for wrong in (lowest_first, one_short, scores_only,
-                  scored(lambda psi, phi: np.einsum("id,ijd->j", psi, phi) / len(psi)),      # the mean over U
-                  scored(lambda psi, phi: np.einsum("id,ijd->ij", psi, phi).max(axis=0)),  # the best member of U
-                  scored(lambda psi, phi: phi[0] @ psi.sum(axis=0)),                        # phi of U's first state only
-                  scored(lambda psi, phi: np.einsum("id,kjd->j", psi, phi)),                # every psi with every phi
-                  scored(lambda psi, phi: np.einsum("id,ijd->j", psi / np.linalg.norm(psi, axis=1, keepdims=True),
-                                                    phi))):                                 # psi normalised as for F
-        fails(exercises.check_eq6_goals, wrong, agent, buffer)
+    for reader in (agent, next_reader):
+        for wrong in (lowest_first, one_short, scores_only,
+                      scored(summed, state="current"),                                     # always s_i
+                      scored(summed, state="next"),                                        # always s'_i
+                      scored(summed, normalise=False),                                     # raw observations
+                      scored(lambda psi, phi: summed(psi, phi) / len(psi)),                # the mean over U
+                      scored(lambda psi, phi: np.einsum("id,ijd->ij", psi, phi).max(axis=0)),  # the best member of U
+                      scored(lambda psi, phi: phi[0] @ psi.sum(axis=0)),                   # phi of U's first state only
+                      scored(lambda psi, phi: np.einsum("id,kjd->j", psi, phi)),           # every psi with every phi
+                      scored(lambda psi, phi: summed(psi / np.linalg.norm(psi, axis=1, keepdims=True), phi))):  # as F
+            fails(exercises.check_eq6_goals, wrong, reader, buffer)
+    with pytest.raises(AssertionError, match="other state"):  # a fixed choice of state is told which state phi reads
+        exercises.check_eq6_goals(scored(summed, state="current"), next_reader, buffer)
 
 
-def test_eq6_goals_on_phi_pairs_is_alg2s_scoring(maze_agent_and_buffer):
+def test_eq6_goals_is_alg2s_scoring(maze_agent_and_buffer):
     agent, buffer = maze_agent_and_buffer
     esm = goals.successor_matching(buffer, agent, np.random.default_rng(0), 32, 6, 20, 3)
     U = esm["U"]
     phi_UG = exercises.phi_pairs(agent, buffer, esm["ep"][U], esm["t"][U], esm["candidates"])
     assert phi_UG.shape == (6, 20, agent.settings.successor_dim)
-    scores, chosen = exercises.eq6_goals(esm["psi"][U], phi_UG, 3)
+    scores, chosen = exercises.eq6_goals(agent, buffer, esm["ep"][U], esm["t"][U], esm["psi"][U], esm["candidates"], 3)
     assert np.allclose(scores, esm["scores"], atol=1e-5) and np.array_equal(chosen, esm["chosen"])
 
 
