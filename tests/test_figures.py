@@ -480,3 +480,15 @@ def test_omega_selection_zooms_to_the_candidates_and_the_start(tmp_path):
     labels = ax.get_legend_handles_labels()[1]
     assert "start S" in labels and "OMEGA's pick" in labels and len(labels) == 4
     assert "2 of 3 candidates achievable" in ax.get_title()
+
+
+def test_text_progress_bars_show_where_a_live_run_ended(capsys):
+    from esm_lite import figures, train
+
+    widget_bar = train.tqdm
+    with figures.text_progress_bars():
+        bar = train.tqdm(total=30, desc="live run")
+        bar.update(30)
+        bar.close()
+    assert train.tqdm is widget_bar  # restored afterwards
+    assert "30/30" in capsys.readouterr().out
