@@ -13,6 +13,7 @@ import csv
 import json
 import re
 import textwrap
+import warnings
 from functools import partial
 from pathlib import Path
 
@@ -29,17 +30,41 @@ EXTRA_LOOKS = tuple((d, mk) for mk in ("o", "P", "h", "+", "1", "p") for d, _ in
 """Further looks, once VARIANT_LOOKS are taken: every dash again with other markers."""
 
 
+def completed_runs(variant: str | Path) -> list[list[dict]]:
+    """The progress rows of each ``variant/seed*/`` run, seed by seed, less any run still in progress
+    (its config.json status "running") that holds fewer env steps than the longest of the others:
+    a curve cut to it would show a shorter budget than its finished seeds hold. Each run left out
+    is named in a warning; a "running" run as long as the others (one whose process has stopped) stays."""
+    paths = sorted(Path(variant).glob("seed*/progress.csv"))
+    runs = [read_progress(p) for p in paths]
+    def steps(rows):
+        return rows[-1]["env_steps"] if rows else 0
+    def running(path):
+        config = path.parent / "config.json"
+        return config.exists() and json.loads(config.read_text()).get("status", "") == "running"
+    done = [steps(r) for p, r in zip(paths, runs) if not running(p)]
+    longest = max(done, default=max(map(steps, runs), default=0))
+    kept = []
+    for path, rows in zip(paths, runs):
+        if running(path) and steps(rows) < longest:
+            warnings.warn(f"{path.parent}: still running at {steps(rows):,.0f} env steps, left out of the curve "
+                          f"(the others hold {longest:,.0f})", stacklevel=2)
+            continue
+        kept.append(rows)
+    return kept
+
+
 def load_curves(folder: str | Path, column: str = "test_success") -> dict:
     """{variant: (env_steps (T,), values (seeds, T), n_seeds)} from ``folder/VARIANT/seed*/``.
 
-    Seeds are lined up epoch by epoch, cut to the shortest run: right for fixed-length
+    Seeds are lined up epoch by epoch, cut to the shortest run (a run still in progress is left
+    out where it is shorter: ``completed_runs``): right for fixed-length
     episodes (the Fetch tasks), where every epoch has the same env steps. For the mazes,
     whose epochs differ in env steps, use ``curves_on_step_grid``."""
     folder = Path(folder)
     curves = {}
     for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
-        runs = [read_progress(p) for p in sorted(variant.glob("seed*/progress.csv"))]
-        runs = [r for r in runs if r]
+        runs = [r for r in completed_runs(variant) if r]
         if not runs:
             continue
         n = min(len(r) for r in runs)
@@ -245,8 +270,7 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
     folder = Path(folder)
     runs = {}
     for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
-        rows = [read_progress(p) for p in sorted(variant.glob("seed*/progress.csv"))]
-        rows = [r for r in rows if r and column in r[0]]  # e.g. psi_rank: successor runs only
+        rows = [r for r in completed_runs(variant) if r and column in r[0]]  # e.g. psi_rank: successor runs only
         if rows:
             runs[variant.name] = [(np.array([x["env_steps"] for x in r]), np.array([x[column] for x in r]))
                                  for r in rows]

@@ -492,3 +492,28 @@ def test_text_progress_bars_show_where_a_live_run_ended(capsys):
         bar.close()
     assert train.tqdm is widget_bar  # restored afterwards
     assert "30/30" in capsys.readouterr().out
+
+
+def test_a_run_still_in_progress_does_not_cut_the_curves_of_finished_seeds(tmp_path):
+    from esm_lite.figures import curves_on_step_grid, load_curves
+    write_runs(tmp_path, "fetch-push", "uvfa-her", 3, [1000 * i for i in range(1, 11)])
+    seed2 = tmp_path / "fig3" / "fetch-push" / "uvfa-her" / "seed2"
+    for seed in range(3):  # seeds 0-1 finished, seed 2 still running at 3,000 steps
+        status = "running" if seed == 2 else "finished"
+        (seed2.parent / f"seed{seed}" / "config.json").write_text(json.dumps({"status": status}))
+    rows = (seed2 / "progress.csv").read_text().splitlines()
+    (seed2 / "progress.csv").write_text("\n".join(rows[:4]) + "\n")
+    with pytest.warns(UserWarning, match="still running at 3,000 env steps"):
+        steps, values, n = load_curves(tmp_path / "fig3" / "fetch-push")["uvfa-her"]
+    assert n == 2 and steps[-1] == 10_000
+    with pytest.warns(UserWarning, match="still running"):
+        assert curves_on_step_grid(tmp_path / "fig3" / "fetch-push")["uvfa-her"][0][-1] == 10_000
+    # a run marked running whose process stopped as long as the others (a stale status) stays in
+    (seed2 / "progress.csv").write_text("\n".join(rows) + "\n")
+    assert load_curves(tmp_path / "fig3" / "fetch-push")["uvfa-her"][2] == 3
+    # with no finished seed, a running seed shorter than the longest is left out too
+    for seed in range(2):
+        (seed2.parent / f"seed{seed}" / "config.json").write_text(json.dumps({"status": "running"}))
+    (seed2 / "progress.csv").write_text("\n".join(rows[:4]) + "\n")
+    with pytest.warns(UserWarning):
+        assert load_curves(tmp_path / "fig3" / "fetch-push")["uvfa-her"][2] == 2
