@@ -112,7 +112,7 @@ def test_section_estimates_add_up_to_the_stated_total_and_fit_the_lab(notebook):
     estimates = [int(m.group(1)) for c in part if c.cell_type == "markdown"
                  for m in re.finditer(r"\*Estimated time: (\d+) min", c.source)]
     assert sum(estimates) == stated, f"{notebook}: the sections' estimates {estimates} add up to {sum(estimates)}, not {stated}"
-    assert 40 <= stated <= 45, f"{notebook}: the required part should take 40-45 minutes, not {stated}"
+    assert 35 <= stated <= 42, f"{notebook}: the required part should take 35-42 minutes, not {stated}"
     headings = [c for c in part if c.cell_type == "markdown" and c.source.startswith("## ")]
     assert all("*Estimated time:" in c.source for c in headings), "every required section states its time"
 
@@ -135,6 +135,10 @@ def test_01_gives_no_exercise_away_before_its_check():
     check2 = next(i for i, c in enumerate(part) if "check_select_diverse" in c.source)
     assert not any("by the sample" in c.source for c in part[:check1]), "Exercise 1's sampled target is given away"
     assert not any("farthest" in c.source for c in part[:check2]), "Exercise 2's farthest-point rule is given away"
+    check3 = next(i for i, c in enumerate(part) if "check_first_reach_scores" in c.source)
+    assert not any("M(g,g)\\, Q" in c.source for c in part[:check3]), "Exercise 3's first-passage identity is given away"
+    assert not any("matching`" in c.source or "matching." in c.source for c in part[:check2] if c.cell_type == "markdown"), \
+        "the module that solves Exercise 2 is named before its check"
     td = next(i for i, c in enumerate(part) if "td_successor_representation" in c.source)
     assert "noise floor" in part[td + 1].source, "the TD error printed in Sec. 3 needs its reading"
 
@@ -142,9 +146,10 @@ def test_01_gives_no_exercise_away_before_its_check():
 def test_02_asks_for_the_prediction_before_the_printout_that_answers_it():
     part = required("02")
     predict = next(i for i, c in enumerate(part) if "my_prediction = {" in c.source)
-    printout = next(i for i, c in enumerate(part) if "head_gradients(c * psi_b" in c.source)
+    printout = next(i for i, c in enumerate(part) if "compare_prediction(my_prediction" in c.source)
     assert predict < printout
     assert not any("Answers to" in c.source for c in part)
-    why = [c for c in part if c.source.startswith("## ") and "Why (b)" in c.source]
+    assert not any("why (b)" in c.source.lower() for c in part), "a heading or table names Exercise 3's answer"
+    why = [c for c in part if c.source.startswith("## ") and "The bias of the next-state target" in c.source]
     assert len(why) == 1 and why[0].source.count("met at reset") == 0
     assert sum("met at reset" in c.source for c in part) == 1, "the at-reset artefact is stated once"
