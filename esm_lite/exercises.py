@@ -365,9 +365,9 @@ def check_eq6_goals(solution, agent, buffer, k: int = 8, k_g: int = 5, seed: int
                 (f"your scores are those of phi at the other state: this agent's phi_state is {reads!r}, so phi reads "
                  f"{'s_i, buffer.obs[ep, t]' if reads == 'current' else 'the next state, buffer.obs[ep, t + 1]'}")
         _same(scores, want, f"Eq. (6) scores of {len(candidates)} candidates (k = {len(psi)}, phi_state {reads!r}). "
-                            "Hint: phi's inputs are normalised (agent.inputs); each pair (i, j) needs phi at U's i-th "
-                            "state and the j-th candidate; Q(s_i, g_j, a_i) is psi_i . phi(s_i, g_j): does Eq. (6) "
-                            "add up, average or take the best of U's values?", atol=1e-4)
+                            "Hint: which state does phi read for U's i-th transition (agent.settings.phi_state)? "
+                            "Q(s_i, g_j, a_i) is psi_i . phi(s_i, g_j): does Eq. (6) add up, average or take the best "
+                            "of U's values?", atol=1e-4)
         assert np.array_equal(np.asarray(chosen), want_chosen), \
             f"goals {np.asarray(chosen).tolist()}, expected {want_chosen.tolist()}: the k_g HIGHEST scores, best first"
 
@@ -483,7 +483,15 @@ def check_her_relabel(relabel, draws: int = 3000) -> None:
     with _without("esm_lite.buffer.EpisodeBuffer.future_steps", "esm_lite.buffer.EpisodeBuffer.sample",
                   "esm_lite.exercises.her_relabel"):
         for _ in range(draws):
-            out = relabel(ag.copy(), length.copy(), ep.copy(), t.copy(), rng, step)
+            try:
+                out = relabel(ag.copy(), length.copy(), ep.copy(), t.copy(), rng, step)
+            except ValueError as err:  # rng.integers(low, high) with low >= high: an empty range of steps
+                if "low >= high" not in str(err):
+                    raise
+                raise AssertionError(
+                    f"rng.integers(low, high) found an empty range ({err}): high is one past the last step it may "
+                    "draw. For the episode's last transition, which achieved goals come after step t, and is the "
+                    "one after the episode's last action among them?") from err
             assert isinstance(out, tuple) and len(out) == 2, "return two arrays: the relabelled goals and their rewards"
             goal, reward = np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=float)
             assert goal.shape == (len(ep), 3) and reward.shape == (len(ep),), \

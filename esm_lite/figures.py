@@ -483,19 +483,48 @@ def _by_selector(names) -> list[str]:
     return sorted(names, key=lambda m: rank.get(method(m).goals if method(m) else "", len(rank)))
 
 
-def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK):
+FIG2_COMPARISON = ("uvfa-her", "uvfa-achieved", "uvfa-omega", "successor-esm")  # the paper's Fig. 2 methods
+
+
+def _method_grids(folder: str | Path, methods, column: str, points: int = 60) -> dict:
+    """``curves_on_step_grid`` of the named METHOD folders only (those that exist, in the order
+    given): other methods' folders, finished or still training, are not read."""
+    folder = Path(folder)
+    curves = {}
+    for m in methods:
+        if not (folder / m).is_dir():
+            continue
+        rows = [r for r in completed_runs(folder / m) if r and column in r[0]]
+        if rows:
+            seeds = [(np.array([x["env_steps"] for x in r]), np.array([x[column] for x in r])) for r in rows]
+            grid = np.linspace(max(x[0] for x, _ in seeds), min(x[-1] for x, _ in seeds), points)
+            curves[m] = (grid, np.array([v[np.searchsorted(x, grid, side="right") - 1] for x, v in seeds]), len(seeds))
+    if not curves:
+        raise FileNotFoundError(f"no runs of {', '.join(methods)} with a {column} column under {folder}/METHOD/seed*/")
+    return curves
+
+
+def fig2_final_tests(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_COMPARISON) -> dict:
+    """{method: final test success of each seed} of the named methods under data/fig2/TASK/ (the last
+    evaluation of each run, runs still in progress left out as in ``completed_runs``)."""
+    folder = Path(data) / "fig2" / task
+    return {m: [rows[-1]["test_success"] for rows in completed_runs(folder / m) if rows]
+            for m in methods if (folder / m).is_dir()}
+
+
+def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_COMPARISON):
     """Notebook 03's one figure of the stored runs, two panels: test success on the desired goal
     (left, Fig. 2) and success at reaching the rollouts' own behaviour goals (right, Fig. 4), each
-    with the median over seeds of the paper's comparison (baselines on UVFA, ESM on the successor
-    critic) in the registry's colours, each method with its own line style and marker so that
+    with the median over seeds of ``methods`` (by default the paper's comparison: baselines on UVFA,
+    ESM on the successor critic; no other folder is read) in the registry's colours, each method
+    with its own line style and marker so that
     overlapping medians stay apart (ESM on top with hollow markers: in Fig. 4 it lies on OMEGA's);
     no percentile bands (four overlap unreadably: docs/results/fig2.md
     has them), from data/fig2/TASK/ (``curves_on_step_grid``)."""
     folder = Path(data) / "fig2" / task
     panels = (("test_success", "Fig. 2: test success (the desired goal)"),
               ("behavior_success", "Fig. 4: rollouts reaching their own behaviour goal"))
-    grids = {column: {m: c for m, c in curves_on_step_grid(folder, column).items()
-                      if m.startswith("uvfa-") or m == "successor-esm"} for column, _ in panels}
+    grids = {column: _method_grids(folder, methods, column) for column, _ in panels}
     methods = _by_selector(grids["test_success"])
     looks = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D")]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.9), sharey=True)
@@ -529,9 +558,13 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
     critic held fixed), the share of training rollouts that moved the block more than delta_g
     (progress.csv goal_moved, each seed averaged over its last 5,000 env steps), up to ``until``
     env steps, the budget every one of these runs holds."""
-    grid = curves_on_step_grid(Path(data) / "fig2" / task, "goal_moved")
+    methods = ("successor-her", "successor-achieved", "successor-omega", "successor-esm")
+    try:
+        grid = _method_grids(Path(data) / "fig2" / task, methods, "goal_moved")
+    except FileNotFoundError:
+        grid = {}
     curves = {}
-    for m in ("successor-her", "successor-achieved", "successor-omega", "successor-esm"):
+    for m in methods:
         if m in grid:
             x, v, n = grid[m]
             window = max(1, round(5000 / (x[1] - x[0]))) if x[-1] > x[0] else 1
@@ -550,8 +583,7 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_xlim(0, until)
-    ax.set_title(f"{task}, every selector on the successor critic: median (line) and 25-75th percentile\n"
-                 f"(light band) of {seeds_text(curves)}, each seed averaged over its last 5,000 env steps", fontsize=9)
+    ax.set_title(f"{task}, every selector on the successor critic: median and 25-75th percentile", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -933,7 +965,8 @@ def provenance(run_dir: str | Path) -> dict:
 def text_progress_bars():
     """While open, ``train``'s progress bars are plain text on stdout (``tqdm.std``), not notebook
     widgets: a saved notebook then shows where each bar ended (a widget saves only its first
-    state, 0 %). Notebooks 03 and 04 wrap their live runs in it."""
+    state, 0 %). A run whose last epoch overruns its budget ends its bar at 100 % of the steps it
+    ran. Notebooks 03 and 04 wrap their live runs in it."""
     import functools
     import sys
     from unittest import mock
@@ -942,5 +975,13 @@ def text_progress_bars():
 
     from . import train as training
 
-    with mock.patch.object(training, "tqdm", functools.partial(std.tqdm, file=sys.stdout, mininterval=1.0)):
+    class Bar(std.tqdm):
+        """A bar whose total is the budget, raised to the steps actually run when the last
+        epoch overruns it (an epoch ends after whole rollouts), so that it ends at 100 %."""
+        def update(self, n=1):
+            if self.total is not None and self.n + n > self.total:
+                self.total = self.n + n
+            return super().update(n)
+
+    with mock.patch.object(training, "tqdm", functools.partial(Bar, file=sys.stdout, mininterval=1.0)):
         yield

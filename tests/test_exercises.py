@@ -422,6 +422,15 @@ def test_her_relabel_check():
         fails(exercises.check_her_relabel, wrong)
 
 
+def test_her_relabel_check_turns_an_empty_range_into_a_hint():
+    def high_is_length(ag, length, ep, t, rng, threshold):  # high = L: no step for the episode's last transition
+        L = length[ep]
+        goal = ag[ep, rng.integers(t + 1, L)]
+        return goal, (np.linalg.norm(ag[ep, t + 1] - goal, axis=-1) <= threshold).astype(np.float32)
+    with pytest.raises(AssertionError, match="empty range"):
+        exercises.check_her_relabel(high_is_length)
+
+
 def test_moved_probabilities_check():
     exercises.check_moved_probabilities(lambda length, moved, w: (m := np.asarray(length, float) * np.where(moved, w, 1.0)) / m.sum())
     mass = lambda length, moved, w: length * np.where(moved, w, 1.0)  # noqa: E731

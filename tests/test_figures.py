@@ -492,6 +492,30 @@ def test_text_progress_bars_show_where_a_live_run_ended(capsys):
         bar.close()
     assert train.tqdm is widget_bar  # restored afterwards
     assert "30/30" in capsys.readouterr().out
+    with figures.text_progress_bars():  # a last epoch past the budget: the bar ends at 100 % of the steps run
+        bar = train.tqdm(total=30, desc="live run")
+        bar.update(20)
+        bar.update(16)
+        bar.close()
+    out = capsys.readouterr().out
+    assert "36/36" in out and "100%" in out
+
+
+def test_selection_lite_reads_only_the_methods_it_names(tmp_path):
+    from esm_lite.figures import fig2_final_tests, selection_lite
+    fake_fig2_data(tmp_path, methods=("successor-esm", "uvfa-her", "successor-her"))
+    running = tmp_path / "fig2" / "point-medium" / "successor-her" / "seed0"
+    (running / "config.json").write_text(json.dumps({"status": "running"}))
+    rows = (running / "progress.csv").read_text().splitlines()
+    (running / "progress.csv").write_text("\n".join(rows[:3]) + "\n")  # a run in progress: never read, no warning
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = selection_lite(data=tmp_path, task="point-medium")
+        finals = fig2_final_tests(data=tmp_path, task="point-medium")
+    labels = [line.get_label() for line in fig.axes[0].get_lines()]
+    assert labels == ["HER (UVFA) (3 seeds)", "ESM (successor) (3 seeds)"]
+    assert list(finals) == ["uvfa-her", "successor-esm"] and all(len(v) == 3 for v in finals.values())
 
 
 def test_a_run_still_in_progress_does_not_cut_the_curves_of_finished_seeds(tmp_path):
