@@ -26,3 +26,22 @@ def test_ci_runs_the_readme_set_up_and_test_commands():
     for command in ("python -m pip install -r environment.txt", "python -m pytest"):
         assert command in commands, f"README.md's set-up block lost {command!r}"
         assert re.search(rf"^{re.escape(command)}$", ci, re.M), f".ci/run does not run {command!r}"
+
+
+def test_the_student_table_gives_each_notebooks_own_time_and_compute():
+    """The lab table's times are those the notebooks state (the total in cell 0, the compute in the
+    executed edition's timings cell), so the front door cannot go stale when a notebook changes."""
+    import json
+
+    for path in sorted((ROOT / "notebooks").glob("0*.ipynb")):
+        row = next((line for line in README.splitlines() if line.startswith("| ") and f"`{path.stem}`" in line), None)
+        assert row is not None, f"README.md's student table has no row for {path.stem}"
+        cells = json.loads(path.read_text())["cells"]
+        total = re.search(r"about (\d+) minutes", "".join(cells[0]["source"]))
+        assert total, f"{path.name}: cell 0 states no 'about N minutes'"
+        executed = json.loads((ROOT / "notebooks" / "executed" / path.name).read_text())["cells"]
+        timings = next("".join(c["source"]) for c in executed if "timings" in c.get("metadata", {}).get("tags", []))
+        compute = re.search(r"about ([\d.]+) min", timings).group(1)
+        assert f"| {total.group(1)} min |" in row, f"README.md gives {path.stem} another time than its cell 0 ({total.group(1)} min)"
+        assert row.rstrip().endswith(f"| {compute} min |"), (f"README.md gives {path.stem} another compute time than "
+                                                               f"its timings cell ({compute} min)")
