@@ -188,8 +188,7 @@ def timings_markdown(nb, seconds: float, machine: str, busy: str = "") -> str:
     slow = [f"{_section_name(heading)} ({s / 60:.1f} min)" for heading, s in section_times(nb) if round(s / 60, 1) > 0.1]
     where = (f"the sections that take more than 0.1 min: {'; '.join(slow)}" if slow
              else "no section takes more than 0.1 min")
-    return (f"**Compute at teaching scale:** about {seconds / 60:.1f} min on {machine} (measured by "
-            f"`python -m esm_lite notebooks executed`{busy}); {where}.")
+    return f"**Compute at teaching scale:** about {seconds / 60:.1f} min on {machine}{busy}; {where}."
 
 
 def _set_timings(nb, text: str) -> bool:
@@ -222,7 +221,7 @@ def build(edition: str, only=None, folder: Path = NOTEBOOKS) -> list[Path]:
             from .runs import machine_info
 
             m = machine_info()
-            busy = ", with other work keeping the cores busy: an upper bound" if load > 0.5 * m["cpus"] else ""
+            busy = " (other work was running: an upper bound)" if load > 0.5 * m["cpus"] else ""
             text = timings_markdown(out_nb, took, f"a {m['cpus']}-core CPU", busy)
             if _set_timings(out_nb, text) and _set_timings(nb, text):
                 nbformat.write(nb, src)

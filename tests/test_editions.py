@@ -100,7 +100,7 @@ def test_timings_cell_gets_the_measured_times():
     assert "about 1.6 min on a test machine" in text and 'more than 0.1 min: Sec. 1 "Only" (1.5 min)' in text
     assert "\n" not in text and "(set-up)" not in text  # one line, only the sections that take time
     assert editions._set_timings(nb, text) and nb.cells[0].source == text
-    assert "an upper bound" in editions.timings_markdown(nb, 95.0, "a test machine", ", with other work keeping the cores busy: an upper bound")
+    assert "an upper bound" in editions.timings_markdown(nb, 95.0, "a test machine", " (other work was running: an upper bound)")
     assert not editions._set_timings(new_notebook(cells=[new_code_cell("y")]), text)
 
 
