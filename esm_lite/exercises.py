@@ -263,7 +263,7 @@ def compare_prediction(prediction: dict, outcome: dict) -> None:
         guess = prediction.get(key) if isinstance(prediction, dict) else None
         said = "not recorded" if guess is None else str(bool(guess))
         verdict = "" if guess is None else ("  (as predicted)" if bool(guess) == value else "  (not as predicted)")
-        print(f"{key:30s} predicted {said:12s} stored runs {value}{verdict}")
+        print(f"{key:30s} | you: {said:12s} | stored runs: {value}{verdict}")
 
 
 def td_head_gradients(psi, phi, y):

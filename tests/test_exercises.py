@@ -190,6 +190,7 @@ def test_raw_heads_prediction_is_printed_not_graded(capsys):
     exercises.compare_prediction({"Q leaves [0, 1]": False, "critic loss falls below 0.01": None}, truth)
     out = capsys.readouterr().out
     assert "not as predicted" in out and "not recorded" in out and out.count("\n") == 3
+    assert "| you: False" in out and "| stored runs: True" in out  # the prediction and the outcome apart
 
 
 def test_next_target_choice_check():

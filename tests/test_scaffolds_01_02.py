@@ -153,3 +153,21 @@ def test_02_asks_for_the_prediction_before_the_printout_that_answers_it():
     why = [c for c in part if c.source.startswith("## ") and "The bias of the next-state target" in c.source]
     assert len(why) == 1 and why[0].source.count("met at reset") == 0
     assert sum("met at reset" in c.source for c in part) == 1, "the at-reset artefact is stated once"
+
+
+def test_01_exercise_3_leaves_the_discount_step_to_the_learner():
+    part = required("01")
+    check3 = next(i for i, c in enumerate(part) if "check_first_reach_scores" in c.source)
+    before = "\n".join(c.source for c in part[:check3])
+    assert "a diagonal entry of M" not in before, "the hint that nearly dictates Exercise 3's formula is back"
+    assert "\\gamma Q" not in before and "gamma * M[candidates" not in before.split("BEGIN SOLUTION")[0]
+
+
+def test_02_exercise_2_asks_for_the_state_and_the_bias_follows_exercise_3():
+    part = required("02")
+    ex2 = next(i for i, c in enumerate(part) if "def my_bootstrap_target(" in c.source)
+    assert "(the box of Sec. 1)" not in part[ex2 - 1].source
+    assert "t + 2" not in part[ex2].source, "the docstring tells which state next2_obs is"
+    check3 = next(i for i, c in enumerate(part) if "check_next_target_choice" in c.source)
+    assert part[check3 + 1].source.startswith("## 4. The bias of the next-state target")
+    assert not any("run still in training" in c.source for c in part)
