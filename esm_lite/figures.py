@@ -484,6 +484,7 @@ def _by_selector(names) -> list[str]:
 
 
 FIG2_COMPARISON = ("uvfa-her", "uvfa-achieved", "uvfa-omega", "successor-esm")  # the paper's Fig. 2 methods
+PUSH_SELECTORS = ("successor-her", "successor-achieved", "successor-omega", "successor-esm")  # notebook 04's
 
 
 def _method_grids(folder: str | Path, methods, column: str, points: int = 60) -> dict:
@@ -544,7 +545,9 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("env steps", fontsize=8)
         ax.tick_params(labelsize=7)
-    axes[0].set_ylabel("median over seeds", fontsize=9)
+    axes[0].set_ylabel("test success (median over seeds)", fontsize=9)
+    axes[1].set_ylabel("share of rollouts reaching their own\nbehaviour goal (median)", fontsize=9)
+    axes[1].yaxis.set_tick_params(labelleft=True)
     axes[0].legend(fontsize=7, loc="upper left")
     fig.text(0.5, 0.005, f"{task}: medians over seeds (ESM drawn on top, hollow markers); "
              "the 25th-75th percentile bands are in docs/results/fig2.md",
@@ -553,12 +556,9 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
     return fig
 
 
-def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: int = 80_000):
-    """Notebook 04's figure of exploration on push: every selector on the successor critic (the
-    critic held fixed), the share of training rollouts that moved the block more than delta_g
-    (progress.csv goal_moved, each seed averaged over its last 5,000 env steps), up to ``until``
-    env steps, the budget every one of these runs holds."""
-    methods = ("successor-her", "successor-achieved", "successor-omega", "successor-esm")
+def _push_curves(data, task: str, until: int, methods=PUSH_SELECTORS) -> dict:
+    """{method: (steps, per-seed trailing means over 5,000 env steps, seeds)} of the share of training
+    rollouts that moved the block (progress.csv goal_moved), up to ``until`` env steps."""
     try:
         grid = _method_grids(Path(data) / "fig2" / task, methods, "goal_moved")
     except FileNotFoundError:
@@ -572,10 +572,19 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
             curves[m] = (x[keep], trailing_mean(v, window)[:, keep], n)
     if not curves:
         raise FileNotFoundError(f"no successor-critic runs with a goal_moved column under {Path(data) / 'fig2' / task}")
+    return curves
+
+
+def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: int = 80_000):
+    """Notebook 04's figure of exploration on push: every selector on the successor critic (the
+    critic held fixed), the share of training rollouts that moved the block more than delta_g
+    (progress.csv goal_moved, each seed averaged over its last 5,000 env steps), up to ``until``
+    env steps, the budget every one of these runs holds."""
+    curves = _push_curves(data, task, until)
     fig, ax = plt.subplots(figsize=(6.5, 4.8))
-    for m, (x, v, n) in curves.items():  # solid medians, light bands: HER, ACHIEVED and ESM overlap
+    for m, (x, v, n) in curves.items():  # solid medians over bands: HER, ACHIEVED and ESM overlap
         look = style(m)
-        ax.fill_between(x, *np.percentile(v, [25, 75], axis=0), color=look["color"], alpha=0.08, lw=0)
+        ax.fill_between(x, *np.percentile(v, [25, 75], axis=0), color=look["color"], alpha=0.2, lw=0)
         ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, linestyle="-", label=f"{look['label']} ({n} seeds)")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("rollouts that moved the block")
@@ -586,6 +595,19 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
     ax.set_title(f"{task}, every selector on the successor critic: median and 25-75th percentile", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def push_above_from(a: str = "successor-esm", b: str = "successor-her", data: str | Path = DATA,
+                    task: str = "fetch-push", until: int = 80_000) -> float | None:
+    """The first env-step count of ``push_exploration``'s curve of ``a`` from which its median stays
+    above ``b``'s (``b``'s median interpolated at ``a``'s steps) up to ``until``; None if it ends at or below."""
+    curves = _push_curves(data, task, until, methods=(a, b))
+    (xa, va, _), (xb, vb, _) = curves[a], curves[b]
+    above = np.median(va, axis=0) > np.interp(xa, xb, np.median(vb, axis=0))
+    if not above.size or not above[-1]:
+        return None
+    below = np.flatnonzero(~above)
+    return float(xa[below[-1] + 1] if below.size else xa[0])
 
 
 def omega_selection(info: dict, task: str, start, margin: float = 0.3):
@@ -751,7 +773,7 @@ def eq6_on_maze(selections: dict, task: str, start):
         away = away / max(np.linalg.norm(away), 1e-9)
         side = np.array([-away[1], away[0]])
         for rank, (x, y) in enumerate(esm["goals"], 1):
-            dx, dy = 34 * away + 16 * (rank - (k_g + 1) / 2) * side
+            dx, dy = 40 * away + 24 * (rank - (k_g + 1) / 2) * side  # 24 points apart: the circles never touch
             ax.annotate(str(rank), (x, y), xytext=(dx, dy), textcoords="offset points", fontsize=8, color="tab:red",
                         weight="bold", ha="center", va="center", zorder=7,
                         bbox=dict(boxstyle="circle,pad=0.15", fc="w", ec="tab:red", lw=0.6),
@@ -963,11 +985,13 @@ def provenance(run_dir: str | Path) -> dict:
 
 @contextlib.contextmanager
 def text_progress_bars():
-    """While open, ``train``'s progress bars are plain text on stdout (``tqdm.std``), not notebook
-    widgets: a saved notebook then shows where each bar ended (a widget saves only its first
-    state, 0 %). A run whose last epoch overruns its budget ends its bar at 100 % of the steps it
+    """While open, each of ``train``'s progress bars prints one plain-text line on stdout when it
+    closes (its final state), not a notebook widget nor a redrawn line: a saved notebook then shows
+    where each run ended, once (a widget saves only its first state, 0 %; a redrawn text bar saves
+    every redraw). A run whose last epoch overruns its budget ends its bar at 100 % of the steps it
     ran. Notebooks 03 and 04 wrap their live runs in it."""
     import functools
+    import io
     import sys
     from unittest import mock
 
@@ -976,12 +1000,20 @@ def text_progress_bars():
     from . import train as training
 
     class Bar(std.tqdm):
-        """A bar whose total is the budget, raised to the steps actually run when the last
-        epoch overruns it (an epoch ends after whole rollouts), so that it ends at 100 %."""
+        """A bar drawn into a discarded buffer while it runs, whose final line goes to stdout when it
+        closes; its total is the budget, raised to the steps actually run when the last epoch
+        overruns it (an epoch ends after whole rollouts), so that it ends at 100 %."""
         def update(self, n=1):
             if self.total is not None and self.n + n > self.total:
                 self.total = self.n + n
             return super().update(n)
 
-    with mock.patch.object(training, "tqdm", functools.partial(Bar, file=sys.stdout, mininterval=1.0)):
+        def close(self):
+            shown = not self.disable
+            line = str(self) if shown else ""
+            super().close()
+            if shown:
+                print(line, file=sys.stdout, flush=True)
+
+    with mock.patch.object(training, "tqdm", functools.partial(Bar, file=io.StringIO(), mininterval=1.0)):
         yield

@@ -378,6 +378,7 @@ def test_selection_lite_draws_two_panels_of_medians_in_the_registry_colours(tmp_
         assert esm.get_zorder() > her.get_zorder() and esm.get_markerfacecolor() == "none"
         assert not ax.collections  # no bands
     assert "Fig. 2" in panels[0].get_title() and "Fig. 4" in panels[1].get_title()
+    assert "test success" in panels[0].get_ylabel() and "own" in panels[1].get_ylabel()  # each panel says what it shows
     assert not fig._suptitle
 
 
@@ -395,6 +396,15 @@ def test_push_exploration_draws_every_selector_on_the_successor_critic_to_a_comm
     assert omega.get_ydata()[-1] == pytest.approx(0.5)
     with pytest.raises(FileNotFoundError):
         push_exploration(data=tmp_path / "none")
+
+
+def test_push_above_from_gives_where_one_median_stays_above_the_other(tmp_path):
+    from esm_lite.figures import push_above_from
+    fake_fetch_runs(tmp_path, {"successor-her": 20_000, "successor-esm": 20_000},
+                    moved=lambda name, i: (0.5 if i >= 8 else 0.0) if "esm" in name else 0.1)
+    above = push_above_from(data=tmp_path, until=16_000)  # ESM's trailing mean passes HER's 0.1 after 8,000 steps
+    assert above is not None and 8_000 < above <= 10_000
+    assert push_above_from("successor-her", "successor-esm", data=tmp_path, until=16_000) is None
 
 
 def fake_push_esm_runs(root):
@@ -499,6 +509,7 @@ def test_text_progress_bars_show_where_a_live_run_ended(capsys):
         bar.close()
     out = capsys.readouterr().out
     assert "36/36" in out and "100%" in out
+    assert out.count("live run") == 1 and "\r" not in out and "0/30" not in out  # one line per bar: its last state
 
 
 def test_selection_lite_reads_only_the_methods_it_names(tmp_path):
