@@ -172,9 +172,9 @@ def fisher_lines(groups: dict[str, list[dict]], levels=LEVELS) -> str:
                          "give the folders of two settings (or --pool runs of equal settings into one)")
     (name_a, runs_a), (name_b, runs_b) = groups.items()
     budgets = sorted({r["env_steps"] for r in runs_a + runs_b})
-    lines = [f"Fisher's exact test, two-sided, seeds reaching each level ({name_a} against {name_b}; runs read to "
-             + (f"{budgets[0]:,}" if len(budgets) == 1 else f"{budgets[0]:,}-{budgets[-1]:,}: unequal budgets")
-             + " env steps):"]
+    read = (f"{budgets[0]:,} env steps" if len(budgets) == 1
+            else f"{budgets[0]:,}-{budgets[-1]:,} env steps: unequal budgets, not a comparison")
+    lines = [f"Fisher's exact test, two-sided, seeds reaching each level ({name_a} against {name_b}; runs read to {read}):"]
     for x in levels:
         a = sum(r[f"steps_to_{x}"] is not None for r in runs_a)
         b = sum(r[f"steps_to_{x}"] is not None for r in runs_b)
