@@ -191,6 +191,25 @@ def timings_markdown(nb, seconds: float, machine: str, busy: str = "") -> str:
     return f"**Compute at teaching scale:** about {seconds / 60:.1f} min on {machine}{busy}; {where}."
 
 
+def busy_cores() -> tuple[int, int] | None:
+    """This machine's CPU time since boot from /proc/stat, as (busy jiffies, all jiffies) over all
+    cores; None where there is no /proc/stat. Two readings give the mean busy cores between them
+    (``cores_busy_between``)."""
+    try:
+        fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle and iowait
+    return sum(fields) - idle, sum(fields)
+
+
+def cores_busy_between(before, after) -> float | None:
+    """The mean number of busy cores between two ``busy_cores`` readings; None if either is missing."""
+    if before is None or after is None or after[1] <= before[1]:
+        return None
+    return (after[0] - before[0]) / (after[1] - before[1]) * (os.cpu_count() or 1)
+
+
 def _set_timings(nb, text: str) -> bool:
     """Put ``text`` into the cell tagged ``timings``; False when the notebook has none."""
     cells = [c for c in nb.cells if "timings" in tags(c)]
@@ -213,15 +232,19 @@ def build(edition: str, only=None, folder: Path = NOTEBOOKS) -> list[Path]:
         if only and not any(src.name.startswith(o) for o in only):
             continue
         nb = nbformat.read(src, as_version=4)
-        load = os.getloadavg()[0]  # other work on the machine as the notebook starts
+        cpu_before = busy_cores()
         start = time.perf_counter()
         out_nb = student(nb) if edition == "student" else executed(nb, cwd=src.parent)
         took = time.perf_counter() - start
+        cores = cores_busy_between(cpu_before, busy_cores())
+        if cores is None:  # no /proc/stat: the load average as the notebook ends
+            cores = os.getloadavg()[0]
+        other = cores - 1  # the notebook's kernel keeps about one core busy
         if edition == "executed":  # the measured times go into the source's timings cell, and so into every edition
             from .runs import machine_info
 
             m = machine_info()
-            busy = " (other work was running: an upper bound)" if load > 0.5 * m["cpus"] else ""
+            busy = " (other work was running: an upper bound)" if other > 0.5 else ""
             text = timings_markdown(out_nb, took, f"a {m['cpus']}-core CPU", busy)
             if _set_timings(out_nb, text) and _set_timings(nb, text):
                 nbformat.write(nb, src)

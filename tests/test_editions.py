@@ -1,4 +1,6 @@
 """The student and executed editions are built from notebooks/ and stay in step with it."""
+import os
+
 import nbformat
 import pytest
 from nbformat.v4 import new_code_cell, new_notebook
@@ -112,3 +114,10 @@ def test_edition_links_point_one_folder_up_but_siblings_and_urls_stay():
     assert relink(text) == ("[page](../../docs/results/fig3.md) ![fig](../../data/figures/fig2.png) "
                             "[next](02_successor_q_net.ipynb#top) [web](https://example.org/a.md) [here](#section) "
                             "<img src=\"../../data/a.png\">")
+
+
+def test_busy_cores_between_two_readings():
+    assert editions.cores_busy_between((100, 1000), (150, 1100)) == pytest.approx(0.5 * (os.cpu_count() or 1))
+    assert editions.cores_busy_between(None, (1, 2)) is None and editions.cores_busy_between((1, 2), (1, 2)) is None
+    reading = editions.busy_cores()
+    assert reading is None or (0 <= reading[0] <= reading[1])
