@@ -121,7 +121,7 @@ def with_note(nb, edition: str):
 
 
 def student(nb):
-    """The student edition of a source notebook: each ``exercise`` cell's solution is a stub, the
+    """The student edition of a source notebook: each ``exercise`` cell's one solution block is a stub, the
     ``edition`` cell says so in one line with the compute time, the ``timings`` cell is left out;
     every other cell is as in the source. Outputs are cleared."""
     nb = with_note(nb, "student")
@@ -130,6 +130,8 @@ def student(nb):
         if "exercise" in tags(cell):
             if cell.cell_type != "code" or not marked:
                 raise ValueError(f"cell {i} is tagged 'exercise' but holds no {BEGIN} ... {END} block")
+            if cell.source.count(BEGIN) > 1:  # a learner who fills one block and leaves another's raise gets "not attempted"
+                raise ValueError(f"cell {i} holds more than one {BEGIN} block: an exercise cell gets one stub")
             cell.source = stub_solution(cell.source, f"cell {i}")
         elif marked:
             raise ValueError(f"cell {i} holds a solution block but is not tagged 'exercise'")

@@ -21,7 +21,7 @@ AssertionError through when the answer is wrong, so that "run all" stops there.
 | 01 | Eq. (6) with the first-reach value | ``check_first_reach_scores`` | ``tabular.first_reach_scores`` |
 | 02 | Eq. (3) bootstrap target | ``check_bootstrap_target`` | ``DDPG.td_target`` |
 | 02 | the free scale of Eq. (2): the TD gradients of both heads | ``check_td_head_gradients`` | ``td_head_gradients`` (torch autograd) |
-| 02 | what is wrong with the next-state target (one letter) | ``check_next_target_choice`` | ``next_target_choice`` |
+| 02 | what is wrong with the next-state target (one letter) | ``check_next_target_choice`` | ``_next_target_choice`` |
 | 03 | Eq. (6) from the deep critic's two heads: phi at the state the agent's ``phi_state`` names | ``check_eq6_goals`` | ``eq6_goals`` (``phi_pairs``, ``matching.goal_scores``, ``matching.select_goals``) |
 | 03 | what decides the top k_g goals when phi ignores the state (one letter) | ``check_phi_goal_choice`` | ``phi_goal_choice`` |
 | 03 (optional) | OMEGA's achievable low-density pick | ``check_omega_pick`` | ``omega_pick`` (``DDPG.q_value``, ``goals.lowest_density_achievable``) |
@@ -302,29 +302,30 @@ NEXT_TARGET_HINTS = {
     "a": "in the buffer, which action led from s' to the state stored after it, and which action is a' in the target?",
     "c": "both readings put every state through the same observation normaliser: look at where the state came from, "
          "not at how it is scaled",
-    "d": "the target networks lag the online ones under both readings alike: what differs between the two targets?",
+    "d": "the target bootstraps one step, from s' and a' = pi_bar(s', g), under both readings: how many steps of "
+         "discount lie between Q(s, g, a) and that bootstrap, whichever state phi sees?",
 }
 """What notebook 02's exercise 3 says back to each wrong choice."""
 
 
-def next_target_choice() -> str:
+def _next_target_choice() -> str:
     """Notebook 02's exercise 3, the answer: under the next-state reading the target's phi sees the
     stored state after s', which followed the behaviour action taken in s', not a' = pi_bar(s', g):
     an off-policy bias that the current-state reading does not have (choice b)."""
     return "b"
 
 
-@falls_back_to(next_target_choice)
+@falls_back_to(_next_target_choice)
 def check_next_target_choice(choose) -> None:
     """``choose()`` returns one letter, the choice of notebook 02's exercise 3 ("what is wrong with
     the next-state target?"); "B", "(b)" and " b " count as "b"."""
-    assert choose is not next_target_choice, ("you passed exercises.next_target_choice, the package's own answer, "
+    assert choose is not _next_target_choice, ("you passed the package's own answer, "
                                               "which the check switches off while it runs yours: return your letter")
-    with _without("esm_lite.exercises.next_target_choice"):
+    with _without("esm_lite.exercises._next_target_choice"):
         answer = choose()
     letter = str(answer).strip().strip("()").strip().lower()
     assert letter in ("a", "b", "c", "d"), f"return one of the letters 'a', 'b', 'c', 'd', got {answer!r}"
-    assert letter == next_target_choice(), f"({letter}) is not it. Hint: {NEXT_TARGET_HINTS[letter]}"
+    assert letter == _next_target_choice(), f"({letter}) is not it. Hint: {NEXT_TARGET_HINTS[letter]}"
 
 
 # ----- notebook 03 ----------------------------------------------------------------

@@ -587,7 +587,7 @@ def push_exploration(data: str | Path = DATA, task: str = "fetch-push", until: i
         ax.fill_between(x, *np.percentile(v, [25, 75], axis=0), color=look["color"], alpha=0.2, lw=0)
         ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, linestyle="-", label=f"{look['label']} ({n} seeds)")
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("rollouts that moved the block")
+    ax.set_ylabel("share of training rollouts that moved the block\n(mean of the last 5,000 steps)")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -984,12 +984,15 @@ def provenance(run_dir: str | Path) -> dict:
 
 
 @contextlib.contextmanager
-def text_progress_bars():
-    """While open, each of ``train``'s progress bars prints one plain-text line on stdout when it
-    closes (its final state), not a notebook widget nor a redrawn line: a saved notebook then shows
-    where each run ended, once (a widget saves only its first state, 0 %; a redrawn text bar saves
-    every redraw). A run whose last epoch overruns its budget ends its bar at 100 % of the steps it
-    ran. Notebooks 03 and 04 wrap their live runs in it."""
+def text_progress_bars(live: bool | None = None):
+    """While open, each of ``train``'s progress bars ends as one plain-text line, its final state,
+    not a notebook widget nor a trail of redrawn lines: a saved notebook then shows where each run
+    ended, once (a widget saves only its first state, 0 %; a redrawn text bar saves every redraw).
+    ``live`` (by default: inside a Jupyter kernel) draws the bar as one display that is updated in
+    place while the run goes on, at most once a second, and whose last update is the final line,
+    the only state a saved notebook keeps; otherwise the bar is drawn into a discarded buffer and its
+    final line printed on stdout when it closes. A run whose last epoch overruns its budget ends its
+    bar at 100 % of the steps it ran. Notebooks 03 and 04 wrap their live runs in it."""
     import functools
     import io
     import sys
@@ -999,20 +1002,44 @@ def text_progress_bars():
 
     from . import train as training
 
+    if live is None:
+        try:
+            from IPython import get_ipython
+            live = getattr(get_ipython(), "kernel", None) is not None
+        except ImportError:
+            live = False
+
     class Bar(std.tqdm):
-        """A bar drawn into a discarded buffer while it runs, whose final line goes to stdout when it
-        closes; its total is the budget, raised to the steps actually run when the last epoch
-        overruns it (an epoch ends after whole rollouts), so that it ends at 100 %."""
+        """A bar whose total is the budget, raised to the steps actually run when the last epoch
+        overruns it (an epoch ends after whole rollouts), so that it ends at 100 %; live, one display
+        updated in place; else drawn into a discarded buffer, its final line printed when it closes."""
+        _handle = None
+
         def update(self, n=1):
             if self.total is not None and self.n + n > self.total:
                 self.total = self.n + n
             return super().update(n)
 
+        def display(self, msg=None, pos=None):
+            if live and not self.disable:
+                self._show(str(self))
+            return super().display(msg, pos)
+
+        def _show(self, line):
+            from IPython.display import display
+            if self._handle is None:
+                self._handle = display({"text/plain": line}, raw=True, display_id=True)
+            else:
+                self._handle.update({"text/plain": line}, raw=True)
+
         def close(self):
-            shown = not self.disable
+            shown = not self.disable and not getattr(self, "_closed", False)
             line = str(self) if shown else ""
             super().close()
-            if shown:
+            self._closed = True
+            if shown and live:
+                self._show(line)
+            elif shown:
                 print(line, file=sys.stdout, flush=True)
 
     with mock.patch.object(training, "tqdm", functools.partial(Bar, file=io.StringIO(), mininterval=1.0)):

@@ -31,6 +31,8 @@ def test_student_edition_stubs_only_the_solution_lines():
     ("x = 1\n### END SOLUTION", True, "without"),
     ("x = 1", True, "holds no"),
     ("### BEGIN SOLUTION\nx = 2\n### END SOLUTION", False, "not tagged"),
+    ("### BEGIN SOLUTION\nx = 2\n### END SOLUTION\ny = x\n### BEGIN SOLUTION\nz = y\n### END SOLUTION", True,
+     "more than one"),  # two stubs: filling one and leaving the other's raise would read as "not attempted"
 ])
 def test_bad_markers_are_refused(source, tagged, message):
     cell = new_code_cell(source)
@@ -38,6 +40,14 @@ def test_bad_markers_are_refused(source, tagged, message):
         cell.metadata["tags"] = ["exercise"]
     with pytest.raises(ValueError, match=message):
         editions.student(new_notebook(cells=[cell]))
+
+
+def test_every_exercise_cell_of_the_student_editions_raises_once():
+    for path in editions.sources():
+        cells = editions.student(nbformat.read(path, as_version=4)).cells
+        for i, c in enumerate(cells):
+            if "exercise" in editions.tags(c):
+                assert c.source.count("raise NotImplementedError") == 1, f"{path.name} cell {i}: one stub per exercise"
 
 
 def test_every_source_notebook_has_tagged_exercises_and_checks():

@@ -197,11 +197,11 @@ def test_next_target_choice_check():
     exercises.check_next_target_choice(solution("02", "my_next_target_choice"))
     for same in ("B", "(b)", " b "):
         exercises.check_next_target_choice(lambda: same)
-    assert exercises.check_next_target_choice.fallback is exercises.next_target_choice
+    assert exercises.check_next_target_choice.fallback is exercises._next_target_choice
     with pytest.raises(AssertionError, match="switches off"):  # the package's own answer is not the student's
-        exercises.check_next_target_choice(exercises.next_target_choice)
+        exercises.check_next_target_choice(exercises._next_target_choice)
     with pytest.raises(AssertionError, match="switches off"):
-        exercises.check_next_target_choice(lambda: exercises.next_target_choice())
+        exercises.check_next_target_choice(lambda: exercises._next_target_choice())
     hints = set()
     for letter in ("a", "c", "d"):  # each wrong choice gets its own hint, which does not name the answer
         hint = exercises.NEXT_TARGET_HINTS[letter]
@@ -216,7 +216,7 @@ def test_next_target_choice_check():
 
 FALLBACKS_01_02 = {"check_td_sr_update": "td_sr_update", "check_select_diverse": "select_diverse",
                    "check_first_reach_scores": "first_reach_scores", "check_bootstrap_target": "bootstrap_target",
-                   "check_td_head_gradients": "td_head_gradients", "check_next_target_choice": "next_target_choice"}
+                   "check_td_head_gradients": "td_head_gradients", "check_next_target_choice": "_next_target_choice"}
 
 
 def test_a_stub_gets_the_checks_fallback_and_no_check_cell_of_01_02_names_it():

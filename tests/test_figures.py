@@ -512,6 +512,40 @@ def test_text_progress_bars_show_where_a_live_run_ended(capsys):
     assert out.count("live run") == 1 and "\r" not in out and "0/30" not in out  # one line per bar: its last state
 
 
+def test_text_progress_bars_live_update_one_display_in_place(capsys, monkeypatch):
+    import IPython.display
+    from esm_lite import figures, train
+
+    shown = []  # (display id, text) of each display or update
+
+    class Handle:
+        def __init__(self, n):
+            self.n = n
+
+        def update(self, obj, raw=False):
+            shown.append((self.n, obj["text/plain"]))
+
+    def display(obj, raw=False, display_id=False):
+        assert raw and display_id
+        shown.append((len(shown), obj["text/plain"]))
+        return Handle(shown[-1][0])
+
+    monkeypatch.setattr(IPython.display, "display", display)
+    with figures.text_progress_bars(live=True):
+        for run in ("first run", "second run"):
+            bar = train.tqdm(total=30, desc=run, mininterval=0)
+            for _ in range(3):
+                bar.update(12)  # past the budget in the last step: ends at 36/36
+            bar.close()
+    assert capsys.readouterr().out == ""  # nothing on stdout: the display is the bar
+    ids = sorted({n for n, _ in shown})
+    assert len(ids) == 2  # one display per run, updated in place
+    for n, run in zip(ids, ("first run", "second run")):
+        states = [text for m, text in shown if m == n]
+        assert len(states) >= 3 and all(run in text for text in states)  # it moved while the run went on
+        assert "36/36" in states[-1] and "100%" in states[-1]  # its last state, the one a saved notebook keeps
+
+
 def test_selection_lite_reads_only_the_methods_it_names(tmp_path):
     from esm_lite.figures import fig2_final_tests, selection_lite
     fake_fig2_data(tmp_path, methods=("successor-esm", "uvfa-her", "successor-her"))

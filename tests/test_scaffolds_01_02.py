@@ -39,7 +39,7 @@ def filled(notebook: str, name: str, answer: str | None = None):
 
 def test_the_scaffolds_leave_the_learner_only_the_idea():
     for notebook, name, most in (("01", "my_select_diverse", 1), ("01", "my_first_reach_scores", 2),
-                                 ("02", "my_bootstrap_target", 2)):
+                                 ("02", "my_bootstrap_target", 1)):
         source = exercise_cell(notebook, name)
         block = source.split(editions.BEGIN)[1].split(editions.END)[0]
         code = [line for line in block.split("\n") if line.strip()]
@@ -74,16 +74,14 @@ def test_first_reach_scores_scaffold():
 
 def test_bootstrap_target_scaffold():
     exercises.check_bootstrap_target(filled("02", "my_bootstrap_target"))
-    pieces = {"x1": 'x1 = states["next_obs" if phi_state == "current" else "next2_obs"]',
-              "y": "return (r + gamma * (1.0 - r) * q_bar(x1)).clamp(0.0, 1.0)"}
-    mistakes = (("x1", 'x1 = states["next2_obs" if phi_state == "current" else "next_obs"]'),   # the readings swapped
-                ("x1", 'x1 = states["next_obs"]'),                                             # s' under both readings
-                ("x1", 'x1 = states["next2_obs"]'),                                            # s'' under both readings
-                ("y", "return (r + gamma * q_bar(x1)).clamp(0.0, 1.0)"),                       # no end at success
-                ("y", "return r + gamma * (1.0 - r) * q_bar(x1)"),                             # not clipped
-                ("y", "return (r + (1.0 - r) * q_bar(x1)).clamp(0.0, 1.0)"))                   # no discount
-    for key, line in mistakes:
-        answer = "\n".join(line if k == key else piece for k, piece in pieces.items())
+    # the learner writes only x1, the state phi-bar reads; the cell gives the clipped target y
+    exercises.check_bootstrap_target(filled("02", "my_bootstrap_target",
+                                            'x1 = states["next_obs" if phi_state == "current" else "next2_obs"]'))
+    mistakes = ('x1 = states["next2_obs" if phi_state == "current" else "next_obs"]',   # the readings swapped
+                'x1 = states["next_obs"]',                                             # s' under both readings
+                'x1 = states["next2_obs"]',                                            # s'' under both readings
+                'x1 = s1 if phi_state == "next" else states["next2_obs"]')             # swapped, through s1
+    for answer in mistakes:
         with pytest.raises(AssertionError):
             exercises.check_bootstrap_target(filled("02", "my_bootstrap_target", answer))
 
@@ -139,8 +137,9 @@ def test_01_gives_no_exercise_away_before_its_check():
     assert not any("M(g,g)\\, Q" in c.source for c in part[:check3]), "Exercise 3's first-passage identity is given away"
     assert not any("matching`" in c.source or "matching." in c.source for c in part[:check2] if c.cell_type == "markdown"), \
         "the module that solves Exercise 2 is named before its check"
-    td = next(i for i, c in enumerate(part) if "td_successor_representation" in c.source)
-    assert "noise floor" in part[td + 1].source, "the TD error printed in Sec. 3 needs its reading"
+    every = cells("01")
+    td = next(i for i, c in enumerate(every) if "td_successor_representation" in c.source)
+    assert "noise floor" in every[td + 1].source, "the TD error printed in Sec. 3 needs its reading"
 
 
 def test_02_asks_for_the_prediction_before_the_printout_that_answers_it():
