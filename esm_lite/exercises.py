@@ -307,6 +307,13 @@ NEXT_TARGET_HINTS = {
 }
 """What notebook 02's exercise 3 says back to each wrong choice."""
 
+NEXT_TARGET_WHY = ("Why (b): under 'current' phi sees x' = s', the next state of the stored transition. Under 'next' it "
+                   "needs the state after s', and the buffer has only the stored s'', which followed the behaviour action "
+                   "taken at s', not a' = pi_bar(s', g): the target scores pi_bar's action with a state that another "
+                   "action produced, an off-policy bias that 'current' does not have. At an episode's end the package "
+                   "uses s' again.")
+"""What notebook 02's exercise 3 says once the right letter is in (the lesson of the exercise)."""
+
 
 def _next_target_choice() -> str:
     """Notebook 02's exercise 3, the answer: under the next-state reading the target's phi sees the
@@ -318,7 +325,7 @@ def _next_target_choice() -> str:
 @falls_back_to(_next_target_choice)
 def check_next_target_choice(choose) -> None:
     """``choose()`` returns one letter, the choice of notebook 02's exercise 3 ("what is wrong with
-    the next-state target?"); "B", "(b)" and " b " count as "b"."""
+    the next-state target?"); "B", "(b)" and " b " count as "b". Once right, it prints why."""
     assert choose is not _next_target_choice, ("you passed the package's own answer, "
                                               "which the check switches off while it runs yours: return your letter")
     with _without("esm_lite.exercises._next_target_choice"):
@@ -326,6 +333,7 @@ def check_next_target_choice(choose) -> None:
     letter = str(answer).strip().strip("()").strip().lower()
     assert letter in ("a", "b", "c", "d"), f"return one of the letters 'a', 'b', 'c', 'd', got {answer!r}"
     assert letter == _next_target_choice(), f"({letter}) is not it. Hint: {NEXT_TARGET_HINTS[letter]}"
+    print(NEXT_TARGET_WHY)
 
 
 # ----- notebook 03 ----------------------------------------------------------------

@@ -30,12 +30,16 @@ EXTRA_LOOKS = tuple((d, mk) for mk in ("o", "P", "h", "+", "1", "p") for d, _ in
 """Further looks, once VARIANT_LOOKS are taken: every dash again with other markers."""
 
 
-def completed_runs(variant: str | Path) -> list[list[dict]]:
-    """The progress rows of each ``variant/seed*/`` run, seed by seed, less any run still in progress
+def completed_runs(variant: str | Path, seeds=None) -> list[list[dict]]:
+    """The progress rows of each ``variant/seed*/`` run (only ``seeds``, a collection of seed numbers,
+    where given), seed by seed, less any run still in progress
     (its config.json status "running") that holds fewer env steps than the longest of the others:
     a curve cut to it would show a shorter budget than its finished seeds hold. Each run left out
     is named in a warning; a "running" run as long as the others (one whose process has stopped) stays."""
     paths = sorted(Path(variant).glob("seed*/progress.csv"))
+    if seeds is not None:
+        wanted = {int(n) for n in seeds}
+        paths = [p for p in paths if p.parent.name[4:].isdigit() and int(p.parent.name[4:]) in wanted]
     runs = [read_progress(p) for p in paths]
     def steps(rows):
         return rows[-1]["env_steps"] if rows else 0
@@ -54,8 +58,9 @@ def completed_runs(variant: str | Path) -> list[list[dict]]:
     return kept
 
 
-def load_curves(folder: str | Path, column: str = "test_success") -> dict:
-    """{variant: (env_steps (T,), values (seeds, T), n_seeds)} from ``folder/VARIANT/seed*/``.
+def load_curves(folder: str | Path, column: str = "test_success", seeds=None) -> dict:
+    """{variant: (env_steps (T,), values (seeds, T), n_seeds)} from ``folder/VARIANT/seed*/`` (only the
+    seed numbers in ``seeds``, where given: a figure that names its seeds stays as it is when runs are added).
 
     Seeds are lined up epoch by epoch, cut to the shortest run (a run still in progress is left
     out where it is shorter: ``completed_runs``): right for fixed-length
@@ -64,7 +69,7 @@ def load_curves(folder: str | Path, column: str = "test_success") -> dict:
     folder = Path(folder)
     curves = {}
     for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
-        runs = [r for r in completed_runs(variant) if r]
+        runs = [r for r in completed_runs(variant, seeds) if r]
         if not runs:
             continue
         n = min(len(r) for r in runs)
@@ -520,8 +525,8 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
     ESM on the successor critic; no other folder is read) in the registry's colours, each method
     with its own line style and marker so that
     overlapping medians stay apart (ESM on top with hollow markers: in Fig. 4 it lies on OMEGA's);
-    no percentile bands (four overlap unreadably: docs/results/fig2.md
-    has them), from data/fig2/TASK/ (``curves_on_step_grid``)."""
+    the 25th-75th percentile band of each under its median in the left panel only (in the right one the
+    four overlap unreadably: docs/results/fig2.md has them), from data/fig2/TASK/ (``curves_on_step_grid``)."""
     folder = Path(data) / "fig2" / task
     panels = (("test_success", "Fig. 2: test success (the desired goal)"),
               ("behavior_success", "Fig. 4: rollouts reaching their own behaviour goal"))
@@ -539,6 +544,9 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
                           markevery=(every // 2, every)) if m == "successor-esm" else dict(markersize=5, markevery=every)
             ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, linestyle=linestyle, marker=marker,
                     label=f"{look['label']} ({n} seeds)", **on_top)
+            if column == "test_success":
+                lo, hi = np.percentile(v, [25, 75], axis=0)
+                ax.fill_between(x, lo, hi, color=look["color"], alpha=0.1, lw=0)
         ax.set_ylim(-0.03, 1.03)
         ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
@@ -549,8 +557,8 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
     axes[1].set_ylabel("share of rollouts reaching their own\nbehaviour goal (median)", fontsize=9)
     axes[1].yaxis.set_tick_params(labelleft=True)
     axes[0].legend(fontsize=7, loc="upper left")
-    fig.text(0.5, 0.005, f"{task}: medians over seeds (ESM drawn on top, hollow markers); "
-             "the 25th-75th percentile bands are in docs/results/fig2.md",
+    fig.text(0.5, 0.005, f"{task}: medians over seeds (ESM drawn on top, hollow markers); shaded, left: "
+             "25th-75th percentile; right: the bands are in docs/results/fig2.md",
              ha="center", va="bottom", fontsize=8, color="0.3")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return fig

@@ -133,13 +133,14 @@ def test_first_reach_scores_check():
 
 # ----- notebook 02 -----------------------------------------------------------------
 
-def bootstrap_variant(online=False, no_alive=False, no_clip=False, swap_states=False):
+def bootstrap_variant(online=False, no_alive=False, no_clip=False, swap_states=False, online_actor=False):
     def target(agent, batch, phi_state):
         key = "next_obs" if (phi_state == "current") != swap_states else "next2_obs"
         with torch.no_grad():
             o2, g = agent.inputs(batch["next_obs"], batch["goal"])
             x = agent.tensor(agent.obs_norm.normalize(batch[key]))
             actor, critic = (agent.actor, agent.critic) if online else (agent.actor_target, agent.critic_target)
+            actor = agent.actor if online_actor else actor
             q = (critic.psi(o2, actor(o2, g)) * critic.phi(x, g)).sum(-1)
             r = agent.tensor(batch["reward"])
             y = r + agent.settings.gamma * (1.0 if no_alive else 1.0 - r) * q
@@ -150,7 +151,8 @@ def bootstrap_variant(online=False, no_alive=False, no_clip=False, swap_states=F
 def test_bootstrap_target_check():
     exercises.check_bootstrap_target(solution("02", "my_bootstrap_target"))
     exercises.check_bootstrap_target(bootstrap_variant())  # the variant machinery itself is right
-    for wrong in dict(online=True), dict(no_alive=True), dict(no_clip=True), dict(swap_states=True):
+    for wrong in (dict(online=True), dict(no_alive=True), dict(no_clip=True), dict(swap_states=True),
+                  dict(online_actor=True)):
         fails(exercises.check_bootstrap_target, bootstrap_variant(**wrong))
 
 
@@ -193,8 +195,9 @@ def test_raw_heads_prediction_is_printed_not_graded(capsys):
     assert "| you: False" in out and "| stored runs: True" in out  # the prediction and the outcome apart
 
 
-def test_next_target_choice_check():
+def test_next_target_choice_check(capsys):
     exercises.check_next_target_choice(solution("02", "my_next_target_choice"))
+    assert capsys.readouterr().out.strip() == exercises.NEXT_TARGET_WHY  # the right letter gets the reason
     for same in ("B", "(b)", " b "):
         exercises.check_next_target_choice(lambda: same)
     assert exercises.check_next_target_choice.fallback is exercises._next_target_choice

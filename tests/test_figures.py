@@ -376,7 +376,7 @@ def test_selection_lite_draws_two_panels_of_medians_in_the_registry_colours(tmp_
         assert len({(line.get_linestyle(), line.get_marker()) for line in lines}) == 2  # overlapping medians apart
         her, esm = lines  # ESM on top, hollow markers: in Fig. 4 its median lies on OMEGA's
         assert esm.get_zorder() > her.get_zorder() and esm.get_markerfacecolor() == "none"
-        assert not ax.collections  # no bands
+    assert len(panels[0].collections) == 2 and not panels[1].collections  # a band per method, left panel only
     assert "Fig. 2" in panels[0].get_title() and "Fig. 4" in panels[1].get_title()
     assert "test success" in panels[0].get_ylabel() and "own" in panels[1].get_ylabel()  # each panel says what it shows
     assert not fig._suptitle
@@ -586,3 +586,18 @@ def test_a_run_still_in_progress_does_not_cut_the_curves_of_finished_seeds(tmp_p
     (seed2 / "progress.csv").write_text("\n".join(rows[:4]) + "\n")
     with pytest.warns(UserWarning):
         assert load_curves(tmp_path / "fig3" / "fetch-push")["uvfa-her"][2] == 2
+
+
+def test_curves_of_named_seeds_leave_the_other_seeds_and_their_warnings_out(tmp_path):
+    import warnings
+    from esm_lite.figures import load_curves
+    write_runs(tmp_path, "fetch-push", "uvfa-her", 4, [1000 * i for i in range(1, 11)])
+    seed3 = tmp_path / "fig3" / "fetch-push" / "uvfa-her" / "seed3"
+    (seed3 / "config.json").write_text(json.dumps({"status": "running"}))
+    rows = (seed3 / "progress.csv").read_text().splitlines()
+    (seed3 / "progress.csv").write_text("\n".join(rows[:4]) + "\n")   # seed 3 still running at 3,000 steps
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                                  # seed 3 is not read, so no warning
+        steps, values, n = load_curves(tmp_path / "fig3" / "fetch-push", seeds=range(3))["uvfa-her"]
+    assert n == 3 and steps[-1] == 10_000
+    assert load_curves(tmp_path / "fig3" / "fetch-push", seeds=[1])["uvfa-her"][2] == 1

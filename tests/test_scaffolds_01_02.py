@@ -1,6 +1,6 @@
 """The exercise cells of notebooks 01 and 02 that hand the learner a scaffold (the loop of Alg. 2's
 line 6, M(s_i, a_i, g_j) and the indicator for Eq. (6) with the first-reach value, the normalised
-inputs, the target actor's action and Q-bar of Eq. (3)'s target) and ask for the idea: with their solution lines replaced by a typical wrong answer, the
+inputs of Eq. (3)'s target) and ask for the idea: with their solution lines replaced by a typical wrong answer, the
 check fails; with the written-out solution, it passes."""
 import nbformat
 import numpy as np
@@ -39,7 +39,7 @@ def filled(notebook: str, name: str, answer: str | None = None):
 
 def test_the_scaffolds_leave_the_learner_only_the_idea():
     for notebook, name, most in (("01", "my_select_diverse", 1), ("01", "my_first_reach_scores", 2),
-                                 ("02", "my_bootstrap_target", 1)):
+                                 ("02", "my_bootstrap_target", 4)):
         source = exercise_cell(notebook, name)
         block = source.split(editions.BEGIN)[1].split(editions.END)[0]
         code = [line for line in block.split("\n") if line.strip()]
@@ -74,16 +74,22 @@ def test_first_reach_scores_scaffold():
 
 def test_bootstrap_target_scaffold():
     exercises.check_bootstrap_target(filled("02", "my_bootstrap_target"))
-    # the learner writes only x1, the state phi-bar reads; the cell gives the clipped target y
-    exercises.check_bootstrap_target(filled("02", "my_bootstrap_target",
-                                            'x1 = states["next_obs" if phi_state == "current" else "next2_obs"]'))
-    mistakes = ('x1 = states["next2_obs" if phi_state == "current" else "next_obs"]',   # the readings swapped
-                'x1 = states["next_obs"]',                                             # s' under both readings
-                'x1 = states["next2_obs"]',                                            # s'' under both readings
-                'x1 = s1 if phi_state == "next" else states["next2_obs"]')             # swapped, through s1
-    for answer in mistakes:
+    # the learner writes a', the state phi-bar reads, Q-bar and the clipped target y; the cell gives the inputs
+    def answer(actor="agent.actor_target", critic="agent.critic_target", x1='states["next_obs" if phi_state == "current" else "next2_obs"]',
+               y="(r + gamma * (1.0 - r) * q_bar).clamp(0.0, 1.0)"):
+        return "\n".join([f"a1 = {actor}(s1, g)", f"x1 = {x1}",
+                          f"q_bar = ({critic}.psi(s1, a1) * {critic}.phi(x1, g)).sum(dim=-1)", f"return {y}"])
+    exercises.check_bootstrap_target(filled("02", "my_bootstrap_target", answer()))
+    mistakes = (answer(x1='states["next2_obs" if phi_state == "current" else "next_obs"]'),   # the readings swapped
+                answer(x1='states["next_obs"]'),                                             # s' under both readings
+                answer(x1='states["next2_obs"]'),                                            # s'' under both readings
+                answer(actor="agent.actor"),                                                 # the online actor
+                answer(critic="agent.critic"),                                               # the online critic
+                answer(y="r + gamma * (1.0 - r) * q_bar"),                                   # no clip
+                answer(y="(r + gamma * q_bar).clamp(0.0, 1.0)"))                             # no end at success
+    for wrong in mistakes:
         with pytest.raises(AssertionError):
-            exercises.check_bootstrap_target(filled("02", "my_bootstrap_target", answer))
+            exercises.check_bootstrap_target(filled("02", "my_bootstrap_target", wrong))
 
 
 # ----- the shape of notebooks 01 and 02: one lab of two parts -------------------------------------
@@ -110,7 +116,7 @@ def test_section_estimates_add_up_to_the_stated_total_and_fit_the_lab(notebook):
     estimates = [int(m.group(1)) for c in part if c.cell_type == "markdown"
                  for m in re.finditer(r"\*Estimated time: (\d+) min", c.source)]
     assert sum(estimates) == stated, f"{notebook}: the sections' estimates {estimates} add up to {sum(estimates)}, not {stated}"
-    assert 35 <= stated <= 42, f"{notebook}: the required part should take 35-42 minutes, not {stated}"
+    assert 35 <= stated <= 50, f"{notebook}: the required part should take 35-50 minutes, not {stated}"
     headings = [c for c in part if c.cell_type == "markdown" and c.source.startswith("## ")]
     assert all("*Estimated time:" in c.source for c in headings), "every required section states its time"
 
@@ -139,7 +145,7 @@ def test_01_gives_no_exercise_away_before_its_check():
         "the module that solves Exercise 2 is named before its check"
     every = cells("01")
     td = next(i for i, c in enumerate(every) if "td_successor_representation" in c.source)
-    assert "noise floor" in every[td + 1].source, "the TD error printed in Sec. 3 needs its reading"
+    assert "ever more slowly" in every[td + 1].source, "the TD error printed in Sec. 3 needs its reading"
 
 
 def test_02_asks_for_the_prediction_before_the_printout_that_answers_it():
@@ -149,8 +155,10 @@ def test_02_asks_for_the_prediction_before_the_printout_that_answers_it():
     assert predict < printout
     assert not any("Answers to" in c.source for c in part)
     assert not any("why (b)" in c.source.lower() for c in part), "a heading or table names Exercise 3's answer"
-    why = [c for c in part if c.source.startswith("## ") and "The bias of the next-state target" in c.source]
-    assert len(why) == 1 and why[0].source.count("met at reset") == 0
+    check3 = next(i for i, c in enumerate(part) if "check_next_target_choice" in c.source)
+    assert not any("off-policy" in c.source for c in part[:check3] if c.cell_type == "markdown"), \
+        "Exercise 3's answer is stated before its check"
+    assert not any(exercises.NEXT_TARGET_WHY[:40] in c.source for c in part), "the check's explanation is in a cell"
     assert sum("met at reset" in c.source for c in part) == 1, "the at-reset artefact is stated once"
 
 
@@ -168,5 +176,5 @@ def test_02_exercise_2_asks_for_the_state_and_the_bias_follows_exercise_3():
     assert "(the box of Sec. 1)" not in part[ex2 - 1].source
     assert "t + 2" not in part[ex2].source, "the docstring tells which state next2_obs is"
     check3 = next(i for i, c in enumerate(part) if "check_next_target_choice" in c.source)
-    assert part[check3 + 1].source.startswith("## 4. The bias of the next-state target")
+    assert part[check3 + 1].source.startswith("## 4. Results"), "the reason for (b) is the check's message, no section"
     assert not any("run still in training" in c.source for c in part)
