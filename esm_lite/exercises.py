@@ -172,7 +172,7 @@ def _diverse_hint(F, yours, want) -> str:
 def check_first_reach_scores(score) -> None:
     """``score(M_sa, M, s_U, a_U, candidates, gamma)`` is Eq. (6) with the first-reach goal value:
     score_j = sum_i Q(s_i, a_i, g_j), (n_g,), checked against Q solved goal by goal (a first-passage
-    equation that never uses M), on U that holds candidate goals themselves."""
+    equation that never uses M), on U that holds candidate goals themselves. Once right, it prints the identity."""
     rng = np.random.default_rng(7)
     four_rooms, corridor = tabular.gridworld("four_rooms"), tabular.parse_map("#######\n#S...G#\n#.#####\n#######", slip=0.2)
     for env, gamma in ((four_rooms, 0.9), (corridor, 0.5), (four_rooms, 0.7)):
@@ -189,6 +189,12 @@ def check_first_reach_scores(score) -> None:
         _same(yours, want, f"scores of {len(candidates)} candidate goals (gamma {gamma}): the sum over U of the "
                            "first-reach value Q(s_i, a_i, g_j). Solve the identity for Q pair by pair (i, j): whose "
                            "diagonal entry of M divides, and for which pairs is the indicator 1?", atol=1e-8)
+    print(FIRST_REACH_IDENTITY)
+
+
+FIRST_REACH_IDENTITY = ("The identity you solved: M(s, a, g) = 1(s = g) + gamma M(g, g) Q(s, a, g). Your scores equal "
+                        "first-reach values solved without M, so the check also confirms it numerically.")
+"""What notebook 01's exercise 3 says once the scores are right (the identity the exercise derives)."""
 
 
 # ----- notebook 02 ----------------------------------------------------------------

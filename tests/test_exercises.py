@@ -124,8 +124,9 @@ def first_reach_variant(indicator=True, discount=True, own_diagonal=False, raw_m
     return score
 
 
-def test_first_reach_scores_check():
+def test_first_reach_scores_check(capsys):
     exercises.check_first_reach_scores(solution("01", "my_first_reach_scores"))
+    assert capsys.readouterr().out.strip() == exercises.FIRST_REACH_IDENTITY  # right scores get the identity
     exercises.check_first_reach_scores(first_reach_variant())  # the variant machinery itself is right
     for wrong in (dict(indicator=False), dict(discount=False), dict(own_diagonal=True), dict(raw_m=True), dict(mean=True)):
         fails(exercises.check_first_reach_scores, first_reach_variant(**wrong))
