@@ -70,15 +70,44 @@ def load_curves(folder: str | Path, column: str = "test_success", seeds=None) ->
     curves = {}
     for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
         runs = [r for r in completed_runs(variant, seeds) if r]
-        if not runs:
-            continue
-        n = min(len(r) for r in runs)
-        steps = np.array([row["env_steps"] for row in runs[0][:n]])
-        values = np.array([[row[column] for row in r[:n]] for r in runs])
-        curves[variant.name] = (steps, values, len(runs))
+        if runs:
+            curves[variant.name] = curve_of_runs(runs, column)
     if not curves:
         raise FileNotFoundError(f"no runs under {folder}/VARIANT/seed*/progress.csv; train them first "
                                 "(see README.md) or check the path")
+    return curves
+
+
+def curve_of_runs(runs: list[list[dict]], column: str = "test_success") -> tuple:
+    """(env_steps (T,), values (seeds, T), n_seeds) of runs' progress rows, lined up epoch by epoch
+    and cut to the shortest run."""
+    n = min(len(r) for r in runs)
+    steps = np.array([row["env_steps"] for row in runs[0][:n]])
+    return steps, np.array([[row[column] for row in r[:n]] for r in runs]), len(runs)
+
+
+MATCHED_POOL = {"fetch-push": {"successor-her_successor_batches=1": "benchmarks/fetch-push/default"}}
+"""Runs of the same settings, other seeds, that the matched Fig. 3 pools into a variant: on push the
+successor critic's seeds 3-5 (the held-out check of the push default), so that both critics have 6."""
+
+
+def pooled_curves(data: str | Path, task: str, column: str = "test_success") -> dict:
+    """``load_curves`` of data/fig3-matched/TASK with the seeds of MATCHED_POOL added to their variant;
+    a ValueError where a pooled run's settings differ from the variant's in more than the seed."""
+    folder = Path(data) / "fig3-matched" / task
+    curves = load_curves(folder, column)
+    for variant, extra in MATCHED_POOL.get(task, {}).items():
+        if variant not in curves or not (Path(data) / extra).is_dir():
+            continue
+        def settings(path):
+            found = json.loads(Path(path).read_text()).get("settings", {})
+            return {k: v for k, v in found.items() if k != "seed"}
+        mine, theirs = sorted((folder / variant).glob("seed*/config.json")), sorted((Path(data) / extra).glob("seed*/config.json"))
+        differ = [str(p) for p in theirs if mine and settings(p) != settings(mine[0])]
+        if differ:
+            raise ValueError(f"{differ[0]}: other settings than {mine[0]}; pool only runs that differ in the seed")
+        runs = [r for r in completed_runs(folder / variant) + completed_runs(Path(data) / extra) if r]
+        curves[variant] = curve_of_runs(runs, column)
     return curves
 
 
@@ -172,7 +201,8 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
     """Fig. 3, lite: test success of the successor Q-net against the UVFA critic, both with
     HER and desired behaviour goals, from ``data/fig3/TASK/CRITIC/seedK/``; with ``matched``,
     the runs with the same gradient bound and samples per update for both critics, from
-    ``data/fig3-matched/`` (python -m esm_lite reproduce fig3-matched)."""
+    ``data/fig3-matched/`` (python -m esm_lite reproduce fig3-matched), pooled with the held-out seeds
+    of the same settings (``MATCHED_POOL``)."""
     folder = Path(data) / ("fig3-matched" if matched else "fig3")
     present = [t for t in tasks if (folder / t).is_dir()]
     if not present:
@@ -180,7 +210,7 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
                                 f"{'-matched' if matched else ''} --plan gives the runs that make them")
     fig, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4), squeeze=False)
     for ax, task in zip(axes[0], present):
-        curves = load_curves(folder / task)
+        curves = pooled_curves(data, task) if matched else load_curves(folder / task)
         plot_median_band(ax, curves, "test success rate")
         ax.set_title(f"{task}: median, 25-75th pct; budget {budget_text(curves)} steps\n"
                      f"{compute_text(folder / task)}", fontsize=10)

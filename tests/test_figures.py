@@ -2,6 +2,7 @@
 grid, every figure from data, the method registry, behaviour-goal statistics."""
 import csv
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -601,3 +602,25 @@ def test_curves_of_named_seeds_leave_the_other_seeds_and_their_warnings_out(tmp_
         steps, values, n = load_curves(tmp_path / "fig3" / "fetch-push", seeds=range(3))["uvfa-her"]
     assert n == 3 and steps[-1] == 10_000
     assert load_curves(tmp_path / "fig3" / "fetch-push", seeds=[1])["uvfa-her"][2] == 1
+
+
+def test_the_matched_fig3_pools_the_held_out_seeds_of_the_same_settings(tmp_path):
+    from esm_lite.figures import MATCHED_POOL, pooled_curves
+    variant, extra = next(iter(MATCHED_POOL["fetch-push"].items()))
+    write_runs(tmp_path, "fetch-push", variant, 3, [1000, 2000], figure="fig3-matched")
+    write_runs(tmp_path, "fetch-push", "uvfa-her_clip_uvfa=1", 3, [1000, 2000], figure="fig3-matched")
+    assert extra == "benchmarks/fetch-push/default"
+    held_out = tmp_path / extra
+    write_runs(tmp_path, "fetch-push", "default", 6, [1000, 2000], figure="benchmarks")
+    for seed in (0, 1, 2):  # the held-out check holds seeds 3-5 only
+        shutil.rmtree(held_out / f"seed{seed}")
+    settings = TrainConfig.for_task("fetch-push", critic="successor").to_dict()
+    for run in list((tmp_path / "fig3-matched" / "fetch-push" / variant).glob("seed*")) + list(held_out.glob("seed*")):
+        (run / "config.json").write_text(json.dumps({"settings": settings | {"seed": int(run.name[4:])}}))
+    curves = pooled_curves(tmp_path, "fetch-push")
+    assert curves[variant][2] == 6 and curves["uvfa-her_clip_uvfa=1"][2] == 3
+    labels = [t.get_text() for t in fig3(data=tmp_path, matched=True).axes[0].get_legend().get_texts()]
+    assert any("6 seeds" in t for t in labels)
+    (held_out / "seed4" / "config.json").write_text(json.dumps({"settings": settings | {"seed": 4, "batch_size": 128}}))
+    with pytest.raises(ValueError, match="differ in the seed"):
+        pooled_curves(tmp_path, "fetch-push")
