@@ -220,6 +220,50 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
     return fig
 
 
+FACTOR_LABELS = {"uvfa-her_clip_uvfa=1": "UVFA critic (matched)",
+                 "uvfa-her_clip_uvfa=1_critic_hidden=386": "UVFA, the successor's capacity",
+                 "uvfa-her_clip_uvfa=1_uvfa_output=sigmoid": "UVFA, Q bounded to [0, 1]",
+                 "uvfa-her_clip_uvfa=1_uvfa_groups=2": "UVFA, the successor's two-step optimiser",
+                 "successor-her_successor_batches=1": "successor critic (matched)",
+                 "successor-her_unit_features=0": "successor, raw heads",
+                 "successor-her_successor_joint=1": "successor, one optimiser step"}
+"""Plain names of the matched critics and of their one-change variants (docs/results/fig3-factors-rule.md)."""
+
+
+def fig3_factors(data: str | Path = DATA, task: str = "fetch-push"):
+    """The factors of the matched Fig. 3: test success (median, 25th-75th percentile over seeds) of
+    each one-change variant of ``data/fig3-factors/TASK/``, UVFA's left and the successor critic's
+    right, each panel with its matched critic on the same seeds 0-2 (``data/fig3-matched/TASK/``,
+    where present). A variant whose seeds hold different budgets (a screen to 100,000 env steps) is
+    drawn to the shortest."""
+    from .successor import plot_runs
+
+    folder = Path(data) / "fig3-factors" / task
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no factor runs under {folder}; docs/results/fig3-factors-rule.md gives the sweeps "
+                                "(python -m esm_lite reproduce fig3-factors --plan)")
+    curves = load_curves(folder)
+    matched = Path(data) / "fig3-matched" / task
+    if matched.is_dir():
+        curves |= {m: c for m, c in load_curves(matched, seeds=range(3)).items() if m in FACTOR_LABELS}
+    colors = ["0.2", "tab:orange", "tab:green", "tab:purple"]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), sharey=True)
+    for ax, critic in zip(axes, ("uvfa", "successor")):
+        names = [m for m in FACTOR_LABELS if m.startswith(critic + "-") and m in curves]
+        names += sorted(m for m in curves if m.startswith(critic + "-") and m not in FACTOR_LABELS)
+        if not names:
+            ax.set_axis_off()
+            continue
+        plot_runs(ax, curves, {m: FACTOR_LABELS.get(m, m) for m in names}, "test success rate",
+                  {m: colors[i % len(colors)] for i, m in enumerate(names)}, ylim=(-0.02, 1.02))
+        ax.set_title(f"{task}, HER: the {'UVFA' if critic == 'uvfa' else 'successor'} critic, one change at a time",
+                     fontsize=10)
+    fig.suptitle("What makes the successor critic learn push: 3x256 networks, batch 256, 0.4 updates per env step",
+                 fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def critics(data: str | Path = DATA, tasks=("fetch-reach", "fetch-push"), folder: str | Path | None = None):
     """The critic benchmark: test success of UVFA and of the successor critic (both readings
     of phi, and raw or unit heads where stored) with HER, per task, from
@@ -1003,7 +1047,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
     return {name: np.array([values[i].mean() for i in split]) for name, values in columns.items()}
 
 
-FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
+FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig3-factors": fig3_factors, "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
            "push-levers": push_levers, "selection-lite": selection_lite, "push-exploration": push_exploration, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
 

@@ -89,7 +89,8 @@ class Reproduction:
 
 
 # measured (docs/results/fig2.md): this cut does not separate the methods; no cut within 30 min does
-FIG2_QUICK = Scale(seeds=(0, 1, 2), steps=15_000, note="quick: seeds 0-2 of 0-9, 15,000 of 30,000 env steps per run; "
+FIG2_QUICK = Scale(seeds=(0, 1, 2), steps=15_000, folders=("fig2/point-smaze/uvfa-*", "fig2/point-smaze/successor-esm"),
+                   note="quick: the paper's comparison, seeds 0-2 of 0-9, 15,000 of 30,000 env steps per run; "
                    "too few seeds and steps to separate the methods")
 # OMEGA's rollouts move the block more than HER's from 10,000 env steps on (seed 0: 26 % against 1 % in 10-20k)
 PUSH_QUICK = Scale(seeds=(0,), steps=18_000, folders=("fig2/fetch-push/successor-her", "fig2/fetch-push/successor-omega"),
@@ -111,6 +112,11 @@ REPRODUCTIONS = {r.name: r for r in (
                  # seed 0's successor run first reaches 0.5 at 71,000 steps; no shorter cut shows the effect
                  Scale(seeds=(0,), folders=("fig3-matched/fetch-push/*",), steps=75_000,
                        note="quick: fetch-push only, seed 0 of 0-2, 75,000 of 150,000 env steps per run")),
+    Reproduction("fig3-factors", "The factors of the matched Fig. 3: one change per variant of each critic, fetch-push",
+                 ("fig3-factors/fetch-push/*",),
+                 # seed 1 with one optimiser step first reaches 0.5 at 65,000 env steps; raw heads break down by 30,000
+                 Scale(seeds=(1,), steps=70_000, folders=("fig3-factors/fetch-push/successor-*",),
+                       note="quick: the successor critic's two variants, seed 1, 70,000 of 150,000 env steps")),
     Reproduction("psi-rank", "The effective rank of Psi: Fig. 2's ESM runs and the psi-collapse sweep",
                  ("fig2/point-smaze/successor-esm", "sweeps/psi-collapse/*"),
                  Scale(seeds=(0, 1, 100, 101), steps=6_000,

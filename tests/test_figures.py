@@ -624,3 +624,19 @@ def test_the_matched_fig3_pools_the_held_out_seeds_of_the_same_settings(tmp_path
     (held_out / "seed4" / "config.json").write_text(json.dumps({"settings": settings | {"seed": 4, "batch_size": 128}}))
     with pytest.raises(ValueError, match="differ in the seed"):
         pooled_curves(tmp_path, "fetch-push")
+
+
+def test_the_factor_figure_puts_each_critics_variants_beside_it_in_plain_words(tmp_path):
+    from esm_lite.figures import FACTOR_LABELS, fig3_factors
+    with pytest.raises(FileNotFoundError, match="fig3-factors-rule"):
+        fig3_factors(data=tmp_path)
+    for variant in ("uvfa-her_clip_uvfa=1_uvfa_output=sigmoid", "successor-her_unit_features=0"):
+        write_runs(tmp_path, "fetch-push", variant, 2, [1000, 2000], figure="fig3-factors")
+    for variant in ("uvfa-her_clip_uvfa=1", "successor-her_successor_batches=1"):
+        write_runs(tmp_path, "fetch-push", variant, 4, [1000, 2000], figure="fig3-matched")
+    fig = fig3_factors(data=tmp_path)
+    left, right = ([t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes)
+    assert left == [f"{FACTOR_LABELS['uvfa-her_clip_uvfa=1']} (3 seeds)", "UVFA, Q bounded to [0, 1] (2 seeds)"]
+    assert right == [f"{FACTOR_LABELS['successor-her_successor_batches=1']} (3 seeds)", "successor, raw heads (2 seeds)"]
+    colours = [line.get_color() for line in fig.axes[0].get_lines()]
+    assert len(set(colours)) == len(colours)
