@@ -55,7 +55,7 @@ def test_where_test_replays_the_last_evaluation_of_a_maze_run(tmp_path):
 def test_the_seed_table_reads_each_seed_of_the_matched_fig3():
     table = analyse("seeds", DATA / "fig3-matched" / "fetch-push").splitlines()
     rows = {tuple(c.strip() for c in line.split("|")[1:3]): line for line in table[2:]}
-    assert len(rows) == 6  # two critics, seeds 0-2
+    assert len(rows) == 9  # the successor critic seeds 0-2 (3-5 are the push default's), UVFA seeds 0-5
     successor = rows[("successor-her_successor_batches=1", "0")]
     cells = [c.strip() for c in successor.split("|")[1:-1]]
     # the stored seed 0: 150k env steps, best 1.0, first 0.5 at 71,000, first 0.9 at 82,000, fresh resets 0.95
