@@ -93,15 +93,17 @@ successor critic's seeds 3-5 (the held-out check of the push default), so that b
 
 def pooled_curves(data: str | Path, task: str, column: str = "test_success") -> dict:
     """``load_curves`` of data/fig3-matched/TASK with the seeds of MATCHED_POOL added to their variant;
-    a ValueError where a pooled run's settings differ from the variant's in more than the seed."""
+    a ValueError where a pooled run's settings differ from the variant's in more than ``stats.POOL_IGNORES``
+    (the seed, the budget, the device), the same rule as ``report --pool``."""
     folder = Path(data) / "fig3-matched" / task
     curves = load_curves(folder, column)
     for variant, extra in MATCHED_POOL.get(task, {}).items():
         if variant not in curves or not (Path(data) / extra).is_dir():
             continue
-        def settings(path):
+        def settings(path):  # the rule by which the report pools runs (stats.POOL_IGNORES)
+            from .stats import POOL_IGNORES
             found = json.loads(Path(path).read_text()).get("settings", {})
-            return {k: v for k, v in found.items() if k != "seed"}
+            return {k: v for k, v in found.items() if k not in POOL_IGNORES}
         mine, theirs = sorted((folder / variant).glob("seed*/config.json")), sorted((Path(data) / extra).glob("seed*/config.json"))
         differ = [str(p) for p in theirs if mine and settings(p) != settings(mine[0])]
         if differ:
