@@ -6,6 +6,7 @@
     python -m esm_lite report data/fig2/point-smaze --analysis where-u    # where Alg. 2's pieces lie (checkpoints)
     python -m esm_lite report data/fig2/point-smaze --analysis greedy     # does a push straight at the goal solve the maze
     python -m esm_lite report data/fig2/fetch-push --analysis moved --methods successor-her successor-omega
+    python -m esm_lite report data/fig2/point-smaze-heldout --analysis heldout  # the committed held-out rule
     python -m esm_lite report RUN --analysis where-test                  # where a maze run's test episodes end (checkpoint)
 
 Each takes a folder of ``METHOD/seedK/`` run folders (the runs of one task: Fig. 2's
@@ -280,7 +281,73 @@ def seeds(folder: str | Path, methods=None) -> str:
     return "\n".join(lines)
 
 
-ANALYSES = {"seeds": seeds, "methods": method_table, "moved": moved, "collapse": collapse, "psi": psi, "where-u": where_u, "greedy": greedy,
+HELDOUT_RULE = "docs/results/fig2.md, plan part 3"
+"""Where the rule of ``heldout_verdict`` was written, and committed (2026-12-22), before its runs started."""
+
+
+def heldout_verdict(folder: str | Path, methods=("successor-esm", "successor-her"), level: float = 0.9,
+                    budget: int = 30_000) -> dict:
+    """The committed rule for Fig. 2's headline on held-out seeds (``HELDOUT_RULE``): a seed succeeds
+    when its last evaluation is at least ``level``; Fisher's exact test, two-sided, on the 2x2 table of
+    seeds (method x success). The paper's claim (ESM explores better than HER) is *supported* if ESM
+    has more successful seeds and p < 0.05, *contradicted* if HER has more and p < 0.05, otherwise *not
+    separated*. No verdict until both methods hold the same seeds, each run finished with at least
+    ``budget`` env steps.
+
+    Returns {method: {"seeds": [...], "last": [...], "success": n}} over the finished runs (a run
+    stopped short of the budget counts here but holds the verdict back), with "p",
+    "verdict" (None until complete) and "waiting" (the runs not yet finished at the budget)."""
+    from scipy.stats import fisher_exact
+
+    folder = Path(folder)
+    esm, her = methods
+    out, waiting = {}, []
+    for method in methods:
+        runs = sorted((folder / method).glob("seed*/progress.csv"), key=lambda p: int(p.parent.name[4:]))
+        if not runs:
+            raise FileNotFoundError(f"no runs under {folder / method}: train them first (the sweep commands of "
+                                    "docs/results/fig2.md, plan part 2)")
+        seeds, last = [], []
+        for path in runs:
+            rows = read_progress(path)
+            status = json.loads((path.parent / "config.json").read_text()).get("status")
+            if not rows or status != "finished":
+                waiting.append(f"{method}/{path.parent.name} (running or stopped)")
+                continue
+            if rows[-1]["env_steps"] < budget:
+                waiting.append(f"{method}/{path.parent.name} (finished short of {budget:,} env steps)")
+            seeds.append(int(path.parent.name[4:]))
+            last.append(float(rows[-1]["test_success"]))
+        out[method] = {"seeds": seeds, "last": last, "success": sum(v >= level for v in last)}
+    every = sorted(set().union(*(out[m]["seeds"] for m in methods)))  # both methods on the same seeds
+    waiting += [f"{m}/seed{s} (not started)" for m in methods for s in every if s not in out[m]["seeds"]
+                and f"{m}/seed{s} (running or stopped)" not in waiting]
+    a, b = (out[m]["success"] for m in methods)
+    n_a, n_b = (len(out[m]["last"]) for m in methods)
+    p = float(fisher_exact([[a, n_a - a], [b, n_b - b]])[1])
+    verdict = None
+    if not waiting:
+        verdict = ("supported" if a > b and p < 0.05 else "contradicted" if b > a and p < 0.05
+                   else f"not separated at {min(n_a, n_b)} seeds")
+    return out | {"p": p, "verdict": verdict, "waiting": waiting, "level": level, "methods": tuple(methods)}
+
+
+def heldout(folder: str | Path, methods=("successor-esm", "successor-her")) -> str:
+    """The committed rule for Fig. 2's headline on held-out seeds (``heldout_verdict``), as text:
+    each seed's last test success, the seeds at or above the level, Fisher's p and the verdict."""
+    v = heldout_verdict(folder, methods)
+    lines = [f"{folder}: the held-out rule ({HELDOUT_RULE}): a seed succeeds when its last evaluation is "
+             f">= {v['level']}; Fisher's exact test, two-sided"]
+    for method in methods:
+        r = v[method]
+        lines.append(f"{style(method)['label']:22s} {r['success']}/{len(r['last'])} seeds succeed; last test per seed "
+                     + " ".join(f"{s}:{x:.1f}" for s, x in zip(r["seeds"], r["last"])))
+    lines.append(f"p = {v['p']:.3g}; verdict: {v['verdict']}" if v["verdict"] else
+                 f"p on the runs so far = {v['p']:.3g}; no verdict yet: waiting for " + ", ".join(v["waiting"]))
+    return "\n".join(lines)
+
+
+ANALYSES = {"seeds": seeds, "methods": method_table, "heldout": heldout, "moved": moved, "collapse": collapse, "psi": psi, "where-u": where_u, "greedy": greedy,
             "where-test": where_test}
 """``python -m esm_lite report FOLDER --analysis NAME``: name -> function(folder, methods=..., ...)."""
 

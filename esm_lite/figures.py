@@ -542,6 +542,32 @@ def fig2_explore(data: str | Path = DATA, task: str = FIG2_TASK):
                          f"(1 = the goal's cell, {goal_distance} cells from the start)", scale=goal_distance)
 
 
+def fig2_heldout(data: str | Path = DATA, task: str = FIG2_TASK):
+    """Fig. 2's headline on held-out seeds: HER and ESM, both on the successor critic, on seeds no
+    default was chosen on (``data/fig2/TASK-heldout/``), with the committed rule's count and verdict
+    (``esm_lite.analyses.heldout_verdict``) in the title."""
+    from .analyses import heldout_verdict
+
+    folder = Path(data) / "fig2" / f"{task}-heldout"
+    curves = curves_on_step_grid(folder, "test_success")
+    verdict = heldout_verdict(folder)
+    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    plot_median_band(ax, curves, "test success rate (desired goal)")
+    ax.set_xlabel("environment steps (from the first evaluation every seed has)")
+    seeds = sorted(set().union(*(verdict[m]["seeds"] for m in verdict["methods"])))
+    counts = ", ".join(f"{style(m)['label']} {verdict[m]['success']}/{len(verdict[m]['last'])}" for m in verdict["methods"])
+    result = (f"verdict: the paper's claim {verdict['verdict']}" if verdict["verdict"] and "separated" not in verdict["verdict"]
+              else f"verdict: {verdict['verdict']}" if verdict["verdict"]
+              else "no verdict: the rule needs every seed of both at 30,000 steps")
+    ax.set_title(textwrap.fill(f"{task}, held-out seeds {seeds[0]}-{seeds[-1]}: median, 25-75th pct; budget "
+                               f"{fig2_budget(folder):,} steps per run; {exploration_noise(folder)}", 80)
+                 + "\n" + textwrap.fill(f"seeds whose last evaluation is >= {verdict['level']}: {counts}; Fisher "
+                                        f"p = {verdict['p']:.2g}; {result}", 80), fontsize=9)
+    fig.suptitle("Fig. 2 (lite) on held-out seeds: HER against ESM, one critic")
+    fig.tight_layout()
+    return fig
+
+
 def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
     """Exploration on Fetch: the share of training rollouts whose achieved goal (the block)
     moved farther than delta_g from where it started (progress.csv, goal_moved), per
@@ -1049,7 +1075,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
     return {name: np.array([values[i].mean() for i in split]) for name, values in columns.items()}
 
 
-FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig3-factors": fig3_factors, "fig2": fig2, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
+FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig3-factors": fig3_factors, "fig2": fig2, "fig2-heldout": fig2_heldout, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
            "push-levers": push_levers, "selection-lite": selection_lite, "push-exploration": push_exploration, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
 

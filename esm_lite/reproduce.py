@@ -103,6 +103,12 @@ REPRODUCTIONS = {r.name: r for r in (
                  runs_of="fig2"),
     Reproduction("fig2-explore", "Exploration behind Fig. 2: the farthest maze cell reached, the Fig. 2 runs",
                  ("fig2/point-smaze/*",), FIG2_QUICK, runs_of="fig2"),
+    Reproduction("fig2-heldout", "Fig. 2's headline on held-out seeds 10-19: HER and ESM, both on the successor critic, point-smaze",
+                 ("fig2/point-smaze-heldout/*",),
+                 # HER's seeds 11 and 13 first reach 0.9 at 2,400 and 6,000 env steps
+                 Scale(seeds=(10, 11, 12, 13), steps=10_000,
+                       note="quick: seeds 10-13 of 10-19, 10,000 of 30,000 env steps per run; the held-out rule "
+                            "gives its verdict only on all 20 runs at 30,000")),
     Reproduction("fig3", "Fig. 3: successor Q-net (two minibatches) against UVFA, HER, fetch-push and pick-place",
                  ("fig3/fetch-push/*", "fig3/fetch-pick-place/*"),
                  Scale(seeds=(0, 1), folders=("fig3/fetch-push/*",), steps=20_000,

@@ -62,3 +62,59 @@ def test_the_seed_table_reads_each_seed_of_the_matched_fig3():
     assert cells[2:] == ["150,000", "1.0", "71,000", "82,000", "0.95"]
     uvfa = [c.strip() for c in rows[("uvfa-her_clip_uvfa=1", "1")].split("|")[1:-1]]
     assert uvfa[4:6] == ["-", "-"]  # never reached 0.5 or 0.9
+
+
+def write_heldout_runs(root, method, last_tests, steps=30_000, status="finished", first_seed=10):
+    """Maze runs of one method under root/METHOD/seedK/ whose last evaluation is ``last_tests[i]``."""
+    import csv
+    import json
+
+    from esm_lite.runs import COLUMNS
+    for i, last in enumerate(last_tests):
+        folder = root / method / f"seed{first_seed + i}"
+        folder.mkdir(parents=True)
+        (folder / "config.json").write_text(json.dumps({"status": status, "settings": {
+            "task": "point-smaze", "steps": steps, "noise_beta": 1.0, "seed": first_seed + i}}))
+        with open(folder / "progress.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer.writeheader()
+            for epoch, (at, value) in enumerate([(steps // 2, 1.0 - last), (steps, last)], 1):
+                writer.writerow({c: 0 for c in COLUMNS} | {"epoch": epoch, "env_steps": at, "test_success": value})
+
+
+@pytest.mark.parametrize("esm, her, verdict", [
+    ([1.0] * 8 + [0.0] * 2, [1.0] + [0.0] * 9, "supported"),
+    ([0.9] + [0.0] * 9, [1.0] * 8 + [0.8] * 2, "contradicted"),
+    ([1.0] * 4 + [0.0] * 6, [1.0] * 3 + [0.89] * 7, "not separated at 10 seeds"),
+])
+def test_the_held_out_rule_counts_last_evaluations_and_judges_by_fishers_test(tmp_path, esm, her, verdict):
+    from esm_lite.analyses import heldout_verdict
+    write_heldout_runs(tmp_path, "successor-esm", esm)
+    write_heldout_runs(tmp_path, "successor-her", her)
+    result = heldout_verdict(tmp_path)
+    assert result["verdict"] == verdict and not result["waiting"]
+    assert result["successor-esm"]["success"] == sum(v >= 0.9 for v in esm)  # the last evaluation, not the best
+    assert result["successor-esm"]["seeds"] == list(range(10, 20))
+    assert (result["p"] < 0.05) == (verdict != "not separated at 10 seeds")
+
+
+def test_the_held_out_rule_gives_no_verdict_until_both_methods_hold_every_seed_at_the_budget(tmp_path):
+    from esm_lite.analyses import heldout_verdict
+    from esm_lite.figures import fig2_heldout
+    write_heldout_runs(tmp_path / "fig2" / "point-smaze-heldout", "successor-her", [1.0] * 10)
+    esm = tmp_path / "fig2" / "point-smaze-heldout"
+    write_heldout_runs(esm, "successor-esm", [0.0] * 8)                     # seeds 10-17
+    write_heldout_runs(esm, "successor-esm", [0.0], status="running", first_seed=18)
+    result = heldout_verdict(esm)
+    assert result["verdict"] is None and result["successor-esm"]["seeds"] == list(range(10, 18))
+    assert result["waiting"] == ["successor-esm/seed18 (running or stopped)", "successor-esm/seed19 (not started)"]
+    assert "no verdict yet: waiting for successor-esm/seed18" in analyse("heldout", esm)
+    title = fig2_heldout(data=tmp_path).axes[0].get_title()
+    assert "ESM (successor) 0/8" in title and "no verdict: the rule needs every seed" in title
+    write_heldout_runs(esm, "successor-esm", [0.0], first_seed=19)
+    (esm / "successor-esm" / "seed18" / "config.json").write_text(
+        (esm / "successor-esm" / "seed18" / "config.json").read_text().replace("running", "finished"))
+    assert heldout_verdict(esm)["verdict"] == "contradicted"
+    assert "the paper's claim contradicted" in fig2_heldout(data=tmp_path).axes[0].get_title()
+    with pytest.raises(FileNotFoundError, match="plan part 2"):
+        heldout_verdict(tmp_path / "none")
