@@ -477,12 +477,16 @@ class DDPG:
         11-17): a psi step on the first minibatch, a phi step on the second (on the first
         with ``successor_batches`` 1), then the actor step (Eq. (5)) on the first. The factor
         settings of docs/results/fig3.md: ``uvfa_groups`` 2 steps the UVFA critic's two halves in
-        turn (as psi and phi); ``successor_joint`` 1 steps psi and phi together (as UVFA)."""
+        turn (as psi and phi); ``successor_joint`` 1 steps psi and phi together (as UVFA). With
+        ``precision`` "bf16" the update runs under ``torch.autocast`` (products in bfloat16, the
+        losses and the weights in float32)."""
         if len(batches) != self.batches_per_update:
             raise ValueError(f"this critic updates on {self.batches_per_update} minibatches, got {len(batches)}")
         self.shared = {id(b): Minibatch(self, b) for b in batches}  # each minibatch's tensors, made once
+        bf16 = getattr(self.settings, "precision", "fp32") == "bf16"  # the products in bfloat16 (autocast)
         try:
-            return self._update(batches)
+            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=bf16):
+                return self._update(batches)
         finally:
             self.shared = {}
 
