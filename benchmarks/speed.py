@@ -3,6 +3,8 @@
     python benchmarks/speed.py profile push            # one run under timers: seconds per part of the loop
     python benchmarks/speed.py bound                   # bare env steps/s and one update's cost, per run
     python benchmarks/speed.py compare --before REV    # REV's tree against this one: env steps/s, ratio, rows equal?
+    python benchmarks/speed.py compare --before HEAD --after-args="--precision bf16"   # a setting against the default
+    python benchmarks/speed.py bound --precision bf16  # one update's cost with a numbers-changing setting
 
 The three runs (``RUNS``): fetch-push with its default (successor) critic, fetch-push with the UVFA critic,
 and point-smaze with ESM on the successor critic (Fig. 2's ESM), each a short ``python -m esm_lite train``.
@@ -112,7 +114,7 @@ def profile(name: str, steps: int | None = None) -> None:
     print(f"| the rest of the loop | {wall - covered:.2f} | {100 * (wall - covered) / wall:.1f} | |")
 
 
-def bound(name: str) -> None:
+def bound(name: str, precision: str = "fp32") -> None:
     """Bare env steps/s of the task (random actions), one update's cost at the run's defaults, and the
     run's lower bound per 1,000 env steps (env steps, evaluation steps and updates, nothing else)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -124,7 +126,7 @@ def bound(name: str) -> None:
 
     args, _ = RUNS[name]
     kv = dict(zip(args[::2], args[1::2]))
-    config = TrainConfig.for_task(kv["--task"], critic=kv.get("--critic"), goals=kv.get("--goals"))
+    config = TrainConfig.for_task(kv["--task"], critic=kv.get("--critic"), goals=kv.get("--goals"), precision=precision)
     torch.set_num_threads(config.torch_threads)
     env = get_task(config.task).make_env()
     rate = env_step_rate(config.task)
@@ -139,7 +141,7 @@ def bound(name: str) -> None:
     else:
         evals = config.n_test_episodes * T * 1000 / (config.cycles_per_epoch * config.episodes_per_cycle * T)
     per_1k = (1000 + evals) / rate + updates * update
-    print(f"{name}: bare env {rate:,.0f} steps/s; one {config.critic} update {1000 * update:.2f} ms "
+    print(f"{name}: bare env {rate:,.0f} steps/s; one {config.critic} update ({precision}) {1000 * update:.2f} ms "
           f"({config.layers}x{config.critic_hidden or config.hidden}, batch {config.batch_size}); per 1,000 env steps "
           f"{updates:.0f} updates and up to {evals:.0f} evaluation steps: bound {per_1k:.2f} s = "
           f"{1000 / per_1k:.0f} env steps/s")
@@ -160,8 +162,9 @@ def _rows(path: Path) -> list:
         return [{k: v for k, v in row.items() if k != "wall_s"} for row in csv.DictReader(f)]
 
 
-def compare(before: str, names: list, repeat: int) -> None:
-    """``before``'s tree against this one, the same command, one run at a time."""
+def compare(before: str, names: list, repeat: int, after_args: list = ()) -> None:
+    """``before``'s tree against this one, the same command (plus ``after_args`` for this tree's runs:
+    a setting measured against the default), one run at a time."""
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "before"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), before], check=True,
@@ -171,7 +174,8 @@ def compare(before: str, names: list, repeat: int) -> None:
                                   text=True).stdout.strip()
             dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "esm_lite"], capture_output=True,
                                    text=True).stdout.strip()
-            print(f"before: {before}; after: this tree ({head}{' + uncommitted changes' if dirty else ''}); "
+            print(f"before: {before}; after: this tree ({head}{' + uncommitted changes' if dirty else ''})"
+                  + (f" with {' '.join(after_args)}" if after_args else "") + "; "
                   f"{repeat} run(s) of each, alternating; {os.cpu_count()} CPUs")
             print("| run | env steps | before: env steps/s | after: env steps/s | ratio | progress.csv, rollouts.csv equal |")
             print("|---|---|---|---|---|---|")
@@ -179,8 +183,8 @@ def compare(before: str, names: list, repeat: int) -> None:
                 args, steps = RUNS[name]
                 rates = {"before": [], "after": []}
                 for i in range(repeat):
-                    for label, tree in (("before", base), ("after", ROOT)):
-                        rates[label].append(_run(tree, args, steps, Path(tmp) / f"{name}-{label}-{i}"))
+                    for label, tree, extra in (("before", base, []), ("after", ROOT, list(after_args))):
+                        rates[label].append(_run(tree, args + extra, steps, Path(tmp) / f"{name}-{label}-{i}"))
                 equal = all(_rows(Path(tmp) / f"{name}-before-{i}" / f) == _rows(Path(tmp) / f"{name}-after-{i}" / f)
                             for i in range(repeat) for f in ("progress.csv", "rollouts.csv"))
                 b, a = statistics.median(rates["before"]), statistics.median(rates["after"])
@@ -198,10 +202,13 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=None, help="env steps (default: the run's own)")
     b = sub.add_parser("bound", help="bare env steps/s and one update's cost")
     b.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
+    b.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="the update's arithmetic (--precision)")
     c = sub.add_parser("compare", help="the commit before a change against this tree")
     c.add_argument("--before", required=True, help="a git revision (commit, tag, branch)")
     c.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
     c.add_argument("--repeat", type=int, default=1, help="runs of each tree per run name (the median is reported)")
+    c.add_argument("--after-args", default="", help="train arguments added to this tree's runs only, e.g. "
+                   "--after-args=\"--precision bf16\" (rows then differ by design)")
     a = parser.parse_args(argv)
     a.runs = a.runs or list(RUNS)
     unknown = [r for r in a.runs if r not in RUNS]
@@ -212,9 +219,9 @@ def main(argv=None) -> None:
             profile(name, a.steps)
     elif a.command == "bound":
         for name in a.runs:
-            bound(name)
+            bound(name, a.precision)
     else:
-        compare(a.before, a.runs, a.repeat)
+        compare(a.before, a.runs, a.repeat, a.after_args.split())
 
 
 if __name__ == "__main__":

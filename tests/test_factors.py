@@ -112,3 +112,20 @@ def test_factor_checkpoints_round_trip(kw):
 def test_impossible_factor_settings_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         TrainConfig.for_task("fetch-reach", **kw)
+
+
+@pytest.mark.parametrize("critic", ["uvfa", "successor"])
+def test_bf16_precision_changes_the_numbers_a_little_and_keeps_the_weights_float32(critic):
+    """--precision bf16 (a speed setting, docs/results/speed.md): the update runs under autocast, so its
+    numbers differ from fp32's, but only by bfloat16's rounding; the default is fp32."""
+    assert TrainConfig.for_task("fetch-push").precision == "fp32"
+    fp32, bf16 = agent_for(critic=critic), agent_for(critic=critic, precision="bf16")
+    b = [batch(i) for i in range(fp32.batches_per_update)]
+    loss32 = fp32.critic_loss(b[0]).item()
+    with torch.autocast("cpu", dtype=torch.bfloat16):  # what the update computes with bf16: the same loss, rounded
+        assert abs(bf16.critic_loss(b[0]).item() - loss32) <= 0.01 * loss32
+    out32, out16 = fp32.update(*b), bf16.update(*b)
+    assert out16["critic_loss"] != out32["critic_loss"]  # the update itself runs in bfloat16
+    assert all(p.dtype == torch.float32 and torch.isfinite(p).all() for p in bf16.critic.parameters())
+    with pytest.raises(ValueError, match="precision"):
+        TrainConfig.for_task("fetch-push", precision="fp16")
