@@ -338,7 +338,7 @@ FIG2_TASK = "point-smaze"
 solves and on which HER's median test success stays at 0 (data/RESULTS.md)."""
 
 
-def curves_on_step_grid(folder: str | Path, column: str = "test_success", points: int = 60) -> dict:
+def curves_on_step_grid(folder: str | Path, column: str = "test_success", points: int = 60, seeds=None) -> dict:
     """{method: (env_steps (points,), values (seeds, points), n_seeds)} from
     ``folder/METHOD/seed*/progress.csv``, every seed read on one env-step grid.
 
@@ -346,12 +346,12 @@ def curves_on_step_grid(folder: str | Path, column: str = "test_success", points
     behaviour goal), so rows of different seeds or methods are at different step counts.
     Each seed's value at step x is its last evaluation at or before x; a method's grid runs
     from the latest first evaluation to the earliest last one of its seeds, so no seed is
-    extrapolated (and a method whose runs stopped early ends early).
+    extrapolated (and a method whose runs stopped early ends early). ``seeds``: only these seed numbers.
     """
     folder = Path(folder)
     runs = {}
     for variant in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
-        rows = [r for r in completed_runs(variant) if r and column in r[0]]  # e.g. psi_rank: successor runs only
+        rows = [r for r in completed_runs(variant, seeds) if r and column in r[0]]  # e.g. psi_rank: successor runs only
         if rows:
             runs[variant.name] = [(np.array([x["env_steps"] for x in r]), np.array([x[column] for x in r]))
                                  for r in rows]
@@ -564,6 +564,39 @@ def fig2_heldout(data: str | Path = DATA, task: str = FIG2_TASK):
                  + "\n" + textwrap.fill(f"seeds whose last evaluation is >= {verdict['level']}: {counts}; Fisher "
                                         f"p = {verdict['p']:.2g}; {result}", 80), fontsize=9)
     fig.suptitle("Fig. 2 (lite) on held-out seeds: HER against ESM, one critic")
+    fig.tight_layout()
+    return fig
+
+
+PRECISION_RUNS = (  # (task, the default's runs (fp32), the seeds of them compared, the bf16 runs), under data/
+    ("fetch-push", "fig3-matched/fetch-push/successor-her_successor_batches=1", (0, 1, 2),
+     "benchmarks/speed/bf16/fetch-push/successor-her_precision=bf16"),
+    ("point-smaze", "fig2/point-smaze/successor-esm", (0, 1, 2),
+     "benchmarks/speed/bf16/point-smaze/successor-esm_precision=bf16"),
+)
+
+
+def precision(data: str | Path = DATA):
+    """What ``--precision bf16`` (docs/results/speed.md) does to the curves: test success (median,
+    25th-75th percentile over seeds) of the default's stored fp32 runs and of the same settings and
+    seeds with bf16, one panel per task of ``PRECISION_RUNS`` that has bf16 runs."""
+    panels = [(task, Path(data) / fp32, seeds, Path(data) / bf16) for task, fp32, seeds, bf16 in PRECISION_RUNS
+              if (Path(data) / bf16).is_dir()]
+    if not panels:
+        raise FileNotFoundError(f"no --precision bf16 runs under {Path(data) / 'benchmarks/speed/bf16'}; "
+                                "python -m esm_lite reproduce precision --plan lists them")
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 5.0), squeeze=False, sharey=True)
+    for ax, (task, fp32, seeds, bf16) in zip(axes[0], panels):
+        read = curves_on_step_grid if task.startswith("point-") else load_curves  # maze epochs differ in steps
+        curves = {}
+        for folder, label in ((fp32, "fp32"), (bf16, "bf16")):
+            if not folder.is_dir():  # a reproduction re-runs only the bf16 runs
+                continue
+            curves[f"{folder.name.split('_')[0]}_precision={label}"] = read(folder.parent, seeds=seeds)[folder.name]
+        plot_median_band(ax, curves, "test success rate (desired goal)")
+        ax.set_title(textwrap.fill(f"{task}: median, 25-75th pct; seeds {seeds[0]}-{seeds[-1]}; budget "
+                                   f"{budget_text(curves)} env steps per run", 70), fontsize=9)
+    fig.suptitle("--precision bf16 against the default fp32: the same settings and seeds")
     fig.tight_layout()
     return fig
 
@@ -1077,7 +1110,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig3-factors": fig3_factors, "fig2": fig2, "fig2-heldout": fig2_heldout, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
-           "push-levers": push_levers, "selection-lite": selection_lite, "push-exploration": push_exploration, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
+           "push-levers": push_levers, "precision": precision, "selection-lite": selection_lite, "push-exploration": push_exploration, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
 
 
 def save(fig, path: str | Path) -> Path:

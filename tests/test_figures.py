@@ -640,3 +640,16 @@ def test_the_factor_figure_puts_each_critics_variants_beside_it_in_plain_words(t
     assert right == [f"{FACTOR_LABELS['successor-her_successor_batches=1']} (3 seeds)", "successor, raw heads (2 seeds)"]
     colours = [line.get_color() for line in fig.axes[0].get_lines()]
     assert len(set(colours)) == len(colours)
+
+
+def test_the_precision_figure_sets_bf16_beside_the_defaults_fp32_runs_on_the_same_seeds(tmp_path):
+    from esm_lite.figures import precision
+    with pytest.raises(FileNotFoundError, match="reproduce precision"):
+        precision(data=tmp_path)
+    write_runs(tmp_path, "fetch-push", "successor-her_successor_batches=1", 5, [1000, 2000], figure="fig3-matched")
+    write_runs(tmp_path, "fetch-push", "successor-her_precision=bf16", 3, [1000, 2000],
+               figure="benchmarks/speed/bf16")
+    fig = precision(data=tmp_path)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels == ["HER (successor) [precision=fp32] (3 seeds)", "HER (successor) [precision=bf16] (3 seeds)"]
+    assert "fetch-push" in fig.axes[0].get_title() and len(fig.axes) == 1  # no maze panel without its bf16 runs
