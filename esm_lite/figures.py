@@ -579,7 +579,8 @@ PRECISION_RUNS = (  # (task, the default's runs (fp32), the seeds of them compar
 def precision(data: str | Path = DATA):
     """What ``--precision bf16`` (docs/results/speed.md) does to the curves: test success (median,
     25th-75th percentile over seeds) of the default's stored fp32 runs and of the same settings and
-    seeds with bf16, one panel per task of ``PRECISION_RUNS`` that has bf16 runs."""
+    seeds with bf16, one panel per task of ``PRECISION_RUNS`` that has bf16 runs, each read to the
+    env steps both hold."""
     panels = [(task, Path(data) / fp32, seeds, Path(data) / bf16) for task, fp32, seeds, bf16 in PRECISION_RUNS
               if (Path(data) / bf16).is_dir()]
     if not panels:
@@ -593,9 +594,15 @@ def precision(data: str | Path = DATA):
             if not folder.is_dir():  # a reproduction re-runs only the bf16 runs
                 continue
             curves[f"{folder.name.split('_')[0]}_precision={label}"] = read(folder.parent, seeds=seeds)[folder.name]
+        end = min(steps[-1] for steps, _, _ in curves.values())  # both read to the budget both hold
+        curves = {m: (x[x <= end], v[:, x <= end], n) for m, (x, v, n) in curves.items()}
         plot_median_band(ax, curves, "test success rate (desired goal)")
-        ax.set_title(textwrap.fill(f"{task}: median, 25-75th pct; seeds {seeds[0]}-{seeds[-1]}; budget "
-                                   f"{budget_text(curves)} env steps per run", 70), fontsize=9)
+        run = next(bf16.glob("seed*/"))
+        st, last = json.loads((run / "config.json").read_text())["settings"], read_progress(run / "progress.csv")[-1]
+        ax.set_title(textwrap.fill(f"{task}: median, 25-75th pct; seeds {seeds[0]}-{seeds[-1]}; read to "
+                                   f"{budget_text(curves)} env steps; {last['updates'] / last['env_steps']:.2f} "
+                                   "updates per env step, "
+                                   f"batch {st['batch_size']}, {st['layers']}x{st['hidden']}", 75), fontsize=9)
     fig.suptitle("--precision bf16 against the default fp32: the same settings and seeds")
     fig.tight_layout()
     return fig

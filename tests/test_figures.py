@@ -649,7 +649,11 @@ def test_the_precision_figure_sets_bf16_beside_the_defaults_fp32_runs_on_the_sam
     write_runs(tmp_path, "fetch-push", "successor-her_successor_batches=1", 5, [1000, 2000], figure="fig3-matched")
     write_runs(tmp_path, "fetch-push", "successor-her_precision=bf16", 3, [1000, 2000],
                figure="benchmarks/speed/bf16")
+    for config in (tmp_path / "benchmarks/speed/bf16/fetch-push/successor-her_precision=bf16").glob("seed*"):
+        (config / "config.json").write_text(json.dumps({"settings": {"updates_per_step": 0.4, "batch_size": 256,
+                                                                      "layers": 3, "hidden": 256}}))
     fig = precision(data=tmp_path)
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert labels == ["HER (successor) [precision=fp32] (3 seeds)", "HER (successor) [precision=bf16] (3 seeds)"]
+    assert "updates per env step, batch 256, 3x256" in fig.axes[0].get_title().replace("\n", " ")
     assert "fetch-push" in fig.axes[0].get_title() and len(fig.axes) == 1  # no maze panel without its bf16 runs
