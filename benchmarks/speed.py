@@ -5,6 +5,8 @@
     python benchmarks/speed.py compare --before REV    # REV's tree against this one: env steps/s, ratio, rows equal?
     python benchmarks/speed.py compare --before HEAD --after-args="--precision bf16"   # a setting against the default
     python benchmarks/speed.py bound --precision bf16  # one update's cost with a numbers-changing setting
+    python benchmarks/speed.py compare --before HEAD --after-args="--blas avx512"   # MKL's AVX-512 kernels
+    python benchmarks/speed.py bound --blas avx512     # one update's cost with them
 
 The three runs (``RUNS``): fetch-push with its default (successor) critic, fetch-push with the UVFA critic,
 and point-smaze with ESM on the successor critic (Fig. 2's ESM), each a short ``python -m esm_lite train``.
@@ -114,7 +116,7 @@ def profile(name: str, steps: int | None = None) -> None:
     print(f"| the rest of the loop | {wall - covered:.2f} | {100 * (wall - covered) / wall:.1f} | |")
 
 
-def bound(name: str, precision: str = "fp32") -> None:
+def bound(name: str, precision: str = "fp32", blas: str = "default") -> None:
     """Bare env steps/s of the task (random actions), one update's cost at the run's defaults, and the
     run's lower bound per 1,000 env steps (env steps, evaluation steps and updates, nothing else)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -126,7 +128,8 @@ def bound(name: str, precision: str = "fp32") -> None:
 
     args, _ = RUNS[name]
     kv = dict(zip(args[::2], args[1::2]))
-    config = TrainConfig.for_task(kv["--task"], critic=kv.get("--critic"), goals=kv.get("--goals"), precision=precision)
+    config = TrainConfig.for_task(kv["--task"], critic=kv.get("--critic"), goals=kv.get("--goals"), precision=precision,
+                                 blas=blas)
     torch.set_num_threads(config.torch_threads)
     env = get_task(config.task).make_env()
     rate = env_step_rate(config.task)
@@ -141,7 +144,7 @@ def bound(name: str, precision: str = "fp32") -> None:
     else:
         evals = config.n_test_episodes * T * 1000 / (config.cycles_per_epoch * config.episodes_per_cycle * T)
     per_1k = (1000 + evals) / rate + updates * update
-    print(f"{name}: bare env {rate:,.0f} steps/s; one {config.critic} update ({precision}) {1000 * update:.2f} ms "
+    print(f"{name}: bare env {rate:,.0f} steps/s; one {config.critic} update ({precision}, blas {blas}) {1000 * update:.2f} ms "
           f"({config.layers}x{config.critic_hidden or config.hidden}, batch {config.batch_size}); per 1,000 env steps "
           f"{updates:.0f} updates and up to {evals:.0f} evaluation steps: bound {per_1k:.2f} s = "
           f"{1000 / per_1k:.0f} env steps/s")
@@ -203,6 +206,8 @@ def main(argv=None) -> None:
     b = sub.add_parser("bound", help="bare env steps/s and one update's cost")
     b.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
     b.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="the update's arithmetic (--precision)")
+    b.add_argument("--blas", choices=("default", "avx512"), default="default",
+                   help="MKL's matrix-product kernels (--blas; avx512 restarts this command with them)")
     c = sub.add_parser("compare", help="the commit before a change against this tree")
     c.add_argument("--before", required=True, help="a git revision (commit, tag, branch)")
     c.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
@@ -218,8 +223,12 @@ def main(argv=None) -> None:
         for name in a.runs:
             profile(name, a.steps)
     elif a.command == "bound":
+        from esm_lite import blas
+        if a.blas == "avx512":
+            blas.restart_with_avx512()
+        blas.require(a.blas)
         for name in a.runs:
-            bound(name, a.precision)
+            bound(name, a.precision, a.blas)
     else:
         compare(a.before, a.runs, a.repeat, a.after_args.split())
 

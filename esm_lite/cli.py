@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from . import blas
 from .config import TrainConfig, _flag
 from .figures import DATA, FIGURES, save
 from .train import config_fields, train
@@ -197,6 +198,9 @@ def sweep_command(args) -> int:
         return 0
     try:
         failed = run_sweep(jobs, args.backend, args.workers, args.address, progress_bar=not args.no_progress)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted: every run keeps its last finished epoch; the same command continues them",
               file=sys.stderr)
@@ -301,6 +305,8 @@ def main(argv=None) -> int:
         task = settings.pop("task") or TrainConfig.task
         try:
             config = TrainConfig.for_task(task, **settings)
+            if config.blas == "avx512":
+                blas.restart_with_avx512()  # MKL's AVX-512 kernels need the process started with them
             out = args.out or f"runs/{config.task}/{config.critic}-{config.goals}/seed{config.seed}"
             changed = {k: v for k, v in config.to_dict().items() if v != getattr(TrainConfig, k) and k != "task"}
             print(f"{config.task}: settings other than the --help defaults: "

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from . import blas
 from .agent import DDPG, exploration_noise, explore, psi_spread
 from .buffer import EpisodeBuffer, goal_moved
 from .config import TrainConfig
@@ -285,6 +286,7 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False, pro
     """Train one agent by Alg. 1 and write the run folder ``out``; return the Run.
     ``command`` is recorded as what started it (default: this process's command line)."""
     config.validate()
+    blas.require(config.blas)  # the kernels this process runs are those the run asks for
     run = Run(out)
     run.check_can_start(config, resume)
     if resume:
