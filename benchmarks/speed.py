@@ -7,6 +7,8 @@
     python benchmarks/speed.py bound --precision bf16  # one update's cost with a numbers-changing setting
     python benchmarks/speed.py compare --before HEAD --after-args="--blas avx512"   # MKL's AVX-512 kernels
     python benchmarks/speed.py bound --blas avx512     # one update's cost with them
+    python benchmarks/speed.py matmul [--blas avx512]  # one thread's 256x256 product: us, GFLOPS
+    python benchmarks/speed.py bound --compile         # with each network through torch.compile
 
 The three runs (``RUNS``): fetch-push with its default (successor) critic, fetch-push with the UVFA critic,
 and point-smaze with ESM on the successor critic (Fig. 2's ESM), each a short ``python -m esm_lite train``.
@@ -116,12 +118,30 @@ def profile(name: str, steps: int | None = None) -> None:
     print(f"| the rest of the loop | {wall - covered:.2f} | {100 * (wall - covered) / wall:.1f} | |")
 
 
-def bound(name: str, precision: str = "fp32", blas: str = "default") -> None:
+def bound(name: str, precision: str = "fp32", blas: str = "default", compiled: bool = False) -> None:
     """Bare env steps/s of the task (random actions), one update's cost at the run's defaults, and the
-    run's lower bound per 1,000 env steps (env steps, evaluation steps and updates, nothing else)."""
+    run's lower bound per 1,000 env steps (env steps, evaluation steps and updates, nothing else).
+    ``compiled``: each network's layers (every ``nn.Sequential``) through ``torch.compile`` first (not a
+    training setting: a check of what compiled kernels would win; the first updates compile them)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import torch
+    import foundation
     from foundation import env_step_rate, update_cost
+
+    if compiled:
+        make = foundation.__dict__.setdefault("eager_make_agent", foundation.make_agent)  # patched once
+
+        def make_compiled(config, env):
+            agent = make(config, env)
+            for net in (agent.actor, agent.actor_target, *agent.critics, agent.critic_target,
+                        *([agent.critic2_target] if config.twin_q else [])):
+                for part in ("net", "psi_net", "phi_net"):
+                    if hasattr(net, part):
+                        setattr(net, part, torch.compile(getattr(net, part), dynamic=False))
+            return agent
+
+        foundation.make_agent = make_compiled
+        torch._dynamo.config.recompile_limit = 64  # each network is called with and without a graph
 
     from esm_lite.config import TrainConfig
     from esm_lite.tasks import get_task
@@ -144,10 +164,28 @@ def bound(name: str, precision: str = "fp32", blas: str = "default") -> None:
     else:
         evals = config.n_test_episodes * T * 1000 / (config.cycles_per_epoch * config.episodes_per_cycle * T)
     per_1k = (1000 + evals) / rate + updates * update
-    print(f"{name}: bare env {rate:,.0f} steps/s; one {config.critic} update ({precision}, blas {blas}) {1000 * update:.2f} ms "
+    print(f"{name}: bare env {rate:,.0f} steps/s; one {config.critic} update ({precision}, blas {blas}{', compiled' if compiled else ''}) {1000 * update:.2f} ms "
           f"({config.layers}x{config.critic_hidden or config.hidden}, batch {config.batch_size}); per 1,000 env steps "
           f"{updates:.0f} updates and up to {evals:.0f} evaluation steps: bound {per_1k:.2f} s = "
           f"{1000 / per_1k:.0f} env steps/s")
+
+
+def matmul(n: int = 256, repeat: int = 500) -> None:
+    """One thread's float32 product of two n x n matrices: microseconds and GFLOPS (the kernels --blas picks)."""
+    import torch
+
+    from esm_lite import blas
+
+    torch.set_num_threads(1)
+    x, w = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(50):
+        x @ w
+    start = time.perf_counter()
+    for _ in range(repeat):
+        x @ w
+    spent = (time.perf_counter() - start) / repeat
+    print(f"{n}x{n} by {n}x{n} float32 product, one thread, MKL's {'AVX-512' if blas.forced() else 'own'} kernels: "
+          f"{1e6 * spent:.0f} us, {2 * n ** 3 / spent / 1e9:.0f} GFLOPS")
 
 
 def _run(tree: Path, args: list, steps: int, out: Path) -> float:
@@ -206,8 +244,11 @@ def main(argv=None) -> None:
     b = sub.add_parser("bound", help="bare env steps/s and one update's cost")
     b.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
     b.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="the update's arithmetic (--precision)")
+    b.add_argument("--compile", action="store_true", help="each network through torch.compile (a check, not a setting)")
     b.add_argument("--blas", choices=("default", "avx512"), default="default",
                    help="MKL's matrix-product kernels (--blas; avx512 restarts this command with them)")
+    m = sub.add_parser("matmul", help="one thread's 256x256 product: us and GFLOPS")
+    m.add_argument("--blas", choices=("default", "avx512"), default="default", help="MKL's kernels (--blas)")
     c = sub.add_parser("compare", help="the commit before a change against this tree")
     c.add_argument("--before", required=True, help="a git revision (commit, tag, branch)")
     c.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
@@ -215,6 +256,11 @@ def main(argv=None) -> None:
     c.add_argument("--after-args", default="", help="train arguments added to this tree's runs only, e.g. "
                    "--after-args=\"--precision bf16\" (rows then differ by design)")
     a = parser.parse_args(argv)
+    if a.command == "matmul":
+        from esm_lite import blas
+        if a.blas == "avx512":
+            blas.restart_with_avx512()
+        return matmul()
     a.runs = a.runs or list(RUNS)
     unknown = [r for r in a.runs if r not in RUNS]
     if unknown:
@@ -228,7 +274,7 @@ def main(argv=None) -> None:
             blas.restart_with_avx512()
         blas.require(a.blas)
         for name in a.runs:
-            bound(name, a.precision, a.blas)
+            bound(name, a.precision, a.blas, a.compile)
     else:
         compare(a.before, a.runs, a.repeat, a.after_args.split())
 

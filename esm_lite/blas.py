@@ -1,9 +1,10 @@
 """Which matrix-product kernels torch's BLAS runs: the ``blas`` setting (docs/results/speed.md).
 
 torch's CPU build does its float32 matrix products (every ``nn.Linear``) with Intel's MKL. MKL picks
-its kernels by the CPU it detects, and on AMD CPUs it takes a generic path even where the CPU has
-AVX-512 (measured on the development machine, an AMD EPYC: a 256x256 by 256x256 product in 413 us,
-about 80 GFLOPS on one thread, against 185-203 us with the AVX-512 kernels). ``--blas avx512``
+its kernels by the CPU it detects, and on the development machine, an AMD EPYC with AVX-512, it
+answers its CPU query with 0 and takes a path that multiplied two 256x256 matrices in 413 us on one
+thread (about 80 GFLOPS), against 185-203 us with its AVX-512 kernels (an AMD CPU is not an Intel one
+to MKL's dispatch; on Intel CPUs with AVX-512 MKL is expected to pick those kernels by itself). ``--blas avx512``
 makes MKL take its AVX-512 kernels: a one-line C library, ``int mkl_serv_cpu_detect(void) { return
 7; }``, built here with the system C compiler and loaded before MKL with ``LD_PRELOAD``, answers
 MKL's CPU query with the code of its AVX-512 path (7; found by trying the codes). The library has to

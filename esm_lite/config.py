@@ -69,7 +69,7 @@ class TrainConfig:
     successor_joint: int = _f(0, "1: psi and phi of the successor critic in one Adam step on one gradient, bounded together by --grad-clip (needs --successor-batches 1); 0: two steps in turn, as Alg. 1", choices=(0, 1))
     # a speed setting that changes the numbers (docs/results/speed.md); its default keeps every stored run's rows
     precision: str = _f("fp32", "arithmetic of each update (losses, targets, gradients): fp32, as every stored run; bf16: torch.autocast, the matrix products in bfloat16 (faster where the CPU has bf16 instructions, e.g. avx512_bf16; changes the numbers)", choices=("fp32", "bf16"))
-    blas: str = _f("default", "the float32 matrix-product kernels of MKL (torch's BLAS on x86): default, those MKL picks for the CPU, as every stored run; avx512: its AVX-512 kernels, which it picks only on Intel CPUs (about 2x faster products on an AMD CPU with AVX-512; the command restarts itself with them; changes the last bits of the numbers; esm_lite.blas)", choices=("default", "avx512"))
+    blas: str = _f("default", "the float32 matrix-product kernels of MKL (torch's BLAS on x86): default, those MKL picks for the CPU, as every stored run; avx512: its AVX-512 kernels, which MKL did not pick on the development machine's AMD EPYC (there about 2x faster products; the command restarts itself with them; changes the last bits of the numbers; esm_lite.blas)", choices=("default", "avx512"))
     n: int = _f(128, "ESM: transitions sampled for the similarity matrix F (Alg. 2 line 1; Table I scope 32-256)", low=1)
     k: int = _f(16, "ESM: size of the diverse transition set U (Alg. 2 line 6; Table I scope 8-32)", low=1)
     k_g: int = _f(4, "ESM: behaviour goals kept per selection (Eq. (6); Table I scope 2-16)", low=1)

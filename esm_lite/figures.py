@@ -574,38 +574,59 @@ PRECISION_RUNS = (  # (task, the default's runs (fp32), the seeds of them compar
     ("point-smaze", "fig2/point-smaze/successor-esm", (0, 1, 2),
      "benchmarks/speed/bf16/point-smaze/successor-esm_precision=bf16"),
 )
+BLAS_RUNS = (  # (task, the default's runs (MKL's own kernels), the seeds compared, the --blas avx512 runs), under data/
+    ("fetch-push", "fig3-matched/fetch-push/successor-her_successor_batches=1", (0, 1, 2),
+     "benchmarks/speed/blas/fetch-push/successor-her_blas=avx512"),
+    ("point-smaze", "fig2/point-smaze/successor-esm", (0, 1, 2),
+     "benchmarks/speed/blas/point-smaze/successor-esm_blas=avx512"),
+    ("point-smaze", "fig2/point-smaze/uvfa-her", (0, 1, 2),
+     "benchmarks/speed/blas/point-smaze/uvfa-her_blas=avx512"),
+)
 
 
-def precision(data: str | Path = DATA):
-    """What ``--precision bf16`` (docs/results/speed.md) does to the curves: test success (median,
-    25th-75th percentile over seeds) of the default's stored fp32 runs and of the same settings and
-    seeds with bf16, one panel per task of ``PRECISION_RUNS`` that has bf16 runs, each read to the
-    env steps both hold."""
-    panels = [(task, Path(data) / fp32, seeds, Path(data) / bf16) for task, fp32, seeds, bf16 in PRECISION_RUNS
-              if (Path(data) / bf16).is_dir()]
+def _against_default(data, runs, key: str, values: tuple, title: str, reproduction: str):
+    """Test success (median, 25th-75th percentile over seeds) of the default's stored runs and of the
+    same settings and seeds with ``key`` = ``values[1]``, one panel per entry of ``runs`` whose runs
+    with it exist, each read to the env steps both hold (the precision and blas figures)."""
+    panels = [(task, Path(data) / base, seeds, Path(data) / other) for task, base, seeds, other in runs
+              if (Path(data) / other).is_dir()]
     if not panels:
-        raise FileNotFoundError(f"no --precision bf16 runs under {Path(data) / 'benchmarks/speed/bf16'}; "
-                                "python -m esm_lite reproduce precision --plan lists them")
+        raise FileNotFoundError(f"no --{key} {values[1]} runs under {Path(data)}; "
+                                f"python -m esm_lite reproduce {reproduction} --plan lists them")
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 5.0), squeeze=False, sharey=True)
-    for ax, (task, fp32, seeds, bf16) in zip(axes[0], panels):
+    for ax, (task, base, seeds, other) in zip(axes[0], panels):
         read = curves_on_step_grid if task.startswith("point-") else load_curves  # maze epochs differ in steps
         curves = {}
-        for folder, label in ((fp32, "fp32"), (bf16, "bf16")):
-            if not folder.is_dir():  # a reproduction re-runs only the bf16 runs
+        for folder, label in zip((base, other), values):
+            if not folder.is_dir():  # a reproduction re-runs only the runs with the setting
                 continue
-            curves[f"{folder.name.split('_')[0]}_precision={label}"] = read(folder.parent, seeds=seeds)[folder.name]
+            curves[f"{folder.name.split('_')[0]}_{key}={label}"] = read(folder.parent, seeds=seeds)[folder.name]
         end = min(steps[-1] for steps, _, _ in curves.values())  # both read to the budget both hold
         curves = {m: (x[x <= end], v[:, x <= end], n) for m, (x, v, n) in curves.items()}
         plot_median_band(ax, curves, "test success rate (desired goal)")
-        run = next(bf16.glob("seed*/"))
+        run = next(other.glob("seed*/"))
         st, last = json.loads((run / "config.json").read_text())["settings"], read_progress(run / "progress.csv")[-1]
         ax.set_title(textwrap.fill(f"{task}: median, 25-75th pct; seeds {seeds[0]}-{seeds[-1]}; read to "
                                    f"{budget_text(curves)} env steps; {last['updates'] / last['env_steps']:.2f} "
                                    "updates per env step, "
                                    f"batch {st['batch_size']}, {st['layers']}x{st['hidden']}", 75), fontsize=9)
-    fig.suptitle("--precision bf16 against the default fp32: the same settings and seeds")
+    fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def precision(data: str | Path = DATA):
+    """What ``--precision bf16`` (docs/results/speed.md) does to the curves: the default's stored fp32
+    runs against the same settings and seeds with bf16 (``PRECISION_RUNS``)."""
+    return _against_default(data, PRECISION_RUNS, "precision", ("fp32", "bf16"),
+                            "--precision bf16 against the default fp32: the same settings and seeds", "precision")
+
+
+def blas_kernels(data: str | Path = DATA):
+    """What ``--blas avx512`` (MKL's AVX-512 kernels, docs/results/speed.md) does to the curves: the
+    default's stored runs against the same settings and seeds with those kernels (``BLAS_RUNS``)."""
+    return _against_default(data, BLAS_RUNS, "blas", ("default", "avx512"),
+                            "--blas avx512 against the default kernels: the same settings and seeds", "blas")
 
 
 def fetch_explore(data: str | Path = DATA, task: str = "fetch-push"):
@@ -1117,7 +1138,7 @@ def behaviour_goal_stats(run_dir: str | Path, task: str, parts: int = 3) -> dict
 
 FIGURES = {"fig3": fig3, "fig3-matched": partial(fig3, matched=True), "fig3-factors": fig3_factors, "fig2": fig2, "fig2-heldout": fig2_heldout, "fig4": fig4, "fig2-explore": fig2_explore, "psi-rank": psi_rank,
            "maze-defaults": maze_defaults, "fetch-explore": fetch_explore, "critics": critics, "raw-heads": raw_heads,
-           "push-levers": push_levers, "precision": precision, "selection-lite": selection_lite, "push-exploration": push_exploration, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
+           "push-levers": push_levers, "precision": precision, "blas": blas_kernels, "selection-lite": selection_lite, "push-exploration": push_exploration, "maze-n-step": maze_n_step, "maze-noise": maze_noise}
 
 
 def save(fig, path: str | Path) -> Path:

@@ -657,3 +657,18 @@ def test_the_precision_figure_sets_bf16_beside_the_defaults_fp32_runs_on_the_sam
     assert labels == ["HER (successor) [precision=fp32] (3 seeds)", "HER (successor) [precision=bf16] (3 seeds)"]
     assert "updates per env step, batch 256, 3x256" in fig.axes[0].get_title().replace("\n", " ")
     assert "fetch-push" in fig.axes[0].get_title() and len(fig.axes) == 1  # no maze panel without its bf16 runs
+
+
+def test_the_blas_figure_sets_the_avx512_kernels_beside_the_defaults_runs_on_the_same_seeds(tmp_path):
+    from esm_lite.figures import blas_kernels
+    with pytest.raises(FileNotFoundError, match="reproduce blas"):
+        blas_kernels(data=tmp_path)
+    write_runs(tmp_path, "fetch-push", "successor-her_successor_batches=1", 4, [1000, 2000, 3000], figure="fig3-matched")
+    write_runs(tmp_path, "fetch-push", "successor-her_blas=avx512", 3, [1000, 2000], figure="benchmarks/speed/blas")
+    for config in (tmp_path / "benchmarks/speed/blas/fetch-push/successor-her_blas=avx512").glob("seed*"):
+        (config / "config.json").write_text(json.dumps({"settings": {"batch_size": 256, "layers": 3, "hidden": 256}}))
+    fig = blas_kernels(data=tmp_path)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels == ["HER (successor) [blas=default] (3 seeds)", "HER (successor) [blas=avx512] (3 seeds)"]
+    assert "read to 2,000 env steps" in fig.axes[0].get_title().replace("\n", " ")  # the budget both hold
+    assert len(fig.axes) == 1  # no maze panels without their avx512 runs
