@@ -136,6 +136,9 @@ def reproduce_command(args) -> int:
         if args.plan:
             print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers))
             return 0
+        if args.name != "tabular" and any(j.config.blas == "avx512" for j in reproduce.jobs(
+                reproduce.get(args.name), args.scale, args.out, args.data, args.seeds)):
+            blas.restart_with_avx512()  # before the plan is printed: the restarted command prints it
         print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers,
                                   ending="starting what is left"), flush=True)
         print(reproduce.reproduce(args.name, args.scale, args.out, args.data, args.seeds, args.workers, args.backend,
@@ -244,6 +247,7 @@ def report_command(args) -> int:
 
 
 def evaluate_command(args) -> int:
+    import json
     import os
     import time
     from pathlib import Path
@@ -259,6 +263,9 @@ def evaluate_command(args) -> int:
         runs = list(dict.fromkeys(p.resolve() for p in found))  # each run once
         if args.episodes < 1:
             raise ValueError(f"--episodes {args.episodes}: give at least 1")
+        kernels = {json.loads((r / "config.json").read_text()).get("settings", {}).get("blas", "default") for r in runs}
+        if "avx512" in kernels:  # a run trained with MKL's AVX-512 kernels is tested with them (esm_lite.blas)
+            blas.restart_with_avx512()
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -267,6 +274,7 @@ def evaluate_command(args) -> int:
         start = time.perf_counter()
         try:  # one run that cannot be tested (no checkpoint: they are not committed) leaves the others to test
             config, agent, _, counters = load_run_counters(run_dir)
+            blas.require(config.blas)
             success = final_test(get_task(config.task), agent, config.seed, args.episodes)
         except Exception as err:  # noqa: BLE001 (reported, counted, and the next run tested)
             print(f"error: {run_dir}: {err}", file=sys.stderr)

@@ -66,6 +66,12 @@ def test_train_restarts_with_the_kernels_and_the_same_seed_gives_the_same_rows(t
     assert "--blas avx512" in config["sessions"][0]["command"]
     assert _rows(tmp_path / "a" / "progress.csv") == _rows(tmp_path / "b" / "progress.csv")
     assert (tmp_path / "a" / "rollouts.csv").read_text() == (tmp_path / "b" / "rollouts.csv").read_text()
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", blas.RESTARTED)}
+    tested = subprocess.run([sys.executable, "-m", "esm_lite", "evaluate", str(tmp_path / "a"), "--episodes", "2"],
+                            cwd=ROOT, env=dict(env, ESM_LITE_CACHE=str(tmp_path / "cache")), capture_output=True,
+                            text=True, timeout=600)
+    assert tested.returncode == 0, tested.stderr  # tested with the kernels it was trained with
+    assert (tmp_path / "a" / "final_test.json").exists()
 
 
 @pytest.mark.skipif(blas.unavailable() is not None, reason=f"--blas avx512 cannot run here: {blas.unavailable()}")
