@@ -36,7 +36,10 @@ def library_path() -> Path:
 
 def forced() -> bool:
     """Whether this process answers MKL's CPU query with the AVX-512 code (the library is preloaded)."""
-    detect = getattr(ctypes.CDLL(None), "mkl_serv_cpu_detect", None)  # only a preloaded one is global
+    try:
+        detect = getattr(ctypes.CDLL(None), "mkl_serv_cpu_detect", None)  # only a preloaded one is global
+    except (OSError, TypeError):  # no process-wide symbol table (Windows): nothing preloaded
+        return False
     return detect is not None and detect() == AVX512_CODE
 
 
@@ -44,6 +47,8 @@ def unavailable() -> str | None:
     """Why ``--blas avx512`` cannot run here (None when it can)."""
     import torch
 
+    if not sys.platform.startswith("linux"):
+        return "it preloads a library with LD_PRELOAD, which needs Linux: use --blas default"
     if "BLAS_INFO=mkl" not in torch.__config__.show():
         return "torch's BLAS here is not MKL, so there is nothing to force: use --blas default"
     if torch.backends.cpu.get_cpu_capability() != "AVX512":
