@@ -1,21 +1,21 @@
 """Which matrix-product kernels torch's BLAS runs: the ``blas`` setting (docs/results/speed.md).
 
 torch's CPU build does its float32 matrix products (every ``nn.Linear``) with Intel's MKL. MKL picks
-its kernels by the CPU it detects, and on the development machine, an AMD EPYC with AVX-512, it
-answers its CPU query with 0 and takes a path that multiplied two 256x256 matrices in 413 us on one
-thread (about 80 GFLOPS), against 185-203 us with its AVX-512 kernels (an AMD CPU is not an Intel one
-to MKL's dispatch; on Intel CPUs with AVX-512 MKL is expected to pick those kernels by itself). ``--blas avx512``
-makes MKL take its AVX-512 kernels: a one-line C library, ``int mkl_serv_cpu_detect(void) { return
-7; }``, built here with the system C compiler and loaded before MKL with ``LD_PRELOAD``, answers
-MKL's CPU query with the code of its AVX-512 path (7; found by trying the codes). The library has to
-be there when the process starts, so the command restarts itself with it (``restart_with_avx512``).
+its kernels by the CPU it detects, and on the development machine, an AMD EPYC with AVX-512, its CPU
+query answers 0 and it takes a path that multiplied two 256x256 matrices in 393-399 us on one thread
+(about 85 GFLOPS), against 179-218 us with its AVX-512 kernels (``python benchmarks/speed.py matmul
+[--blas avx512]``). ``--blas avx512`` gets those: a one-line C library, ``int mkl_serv_cpu_detect(void)
+{ return 7; }``, built here with the system C compiler and loaded before MKL with ``LD_PRELOAD``,
+answers MKL's CPU query with 7, the code of its AVX-512 path in the MKL of the pinned torch 2.13.0
+(found by trying the codes; another MKL may number its paths otherwise). The library has to be there
+when the process starts, so the commands restart themselves with it (``restart_with_avx512``).
 
-The products stay float32, but the kernels add in another order, so the numbers differ in their last
-bits and a run's curve is another sample, not the same one: ``default`` keeps every stored run's rows.
+The products stay float32, but the kernels add in another order, so the numbers differ from their
+last bits on, and a seed's curve is another sample, not the stored one (the same one each time it is
+run with the setting). ``default`` keeps every stored run's rows.
 """
 from __future__ import annotations
 
-import ctypes
 import os
 import shutil
 import subprocess
@@ -23,24 +23,23 @@ import sys
 from pathlib import Path
 
 CHOICES = ("default", "avx512")
-AVX512_CODE = 7  # MKL's CPU code of its AVX-512 kernels (0 on the development machine's AMD EPYC)
-SOURCE = f"int mkl_serv_cpu_detect(void) {{ return {AVX512_CODE}; }}\n"
+LIBRARY = "esm_lite_mkl_cpu7.so"
+SOURCE = "int mkl_serv_cpu_detect(void) { return 7; }\n"  # 7: MKL's AVX-512 path (0 on the AMD EPYC here)
 RESTARTED = "ESM_LITE_BLAS_RESTARTED"  # set in the restarted process, so it never restarts twice
 
 
 def library_path() -> Path:
     """Where the preloaded library is built (``ESM_LITE_CACHE`` or ~/.cache/esm_lite)."""
-    root = Path(os.environ.get("ESM_LITE_CACHE") or Path.home() / ".cache" / "esm_lite")
-    return root / f"mkl_cpu{AVX512_CODE}.so"
+    return Path(os.environ.get("ESM_LITE_CACHE") or Path.home() / ".cache" / "esm_lite") / LIBRARY
 
 
 def forced() -> bool:
-    """Whether this process answers MKL's CPU query with the AVX-512 code (the library is preloaded)."""
+    """Whether the library is loaded in this process (it was preloaded: MKL takes its AVX-512 kernels)."""
     try:
-        detect = getattr(ctypes.CDLL(None), "mkl_serv_cpu_detect", None)  # only a preloaded one is global
-    except (OSError, TypeError):  # no process-wide symbol table (Windows): nothing preloaded
+        with open("/proc/self/maps") as maps:
+            return any(line.rstrip().endswith("/" + LIBRARY) for line in maps)
+    except OSError:  # no /proc (not Linux): nothing preloaded
         return False
-    return detect is not None and detect() == AVX512_CODE
 
 
 def unavailable() -> str | None:
@@ -54,52 +53,58 @@ def unavailable() -> str | None:
     if torch.backends.cpu.get_cpu_capability() != "AVX512":
         return (f"this CPU has no AVX-512 (torch sees {torch.backends.cpu.get_cpu_capability()}): "
                 "use --blas default")
+    if any(c in str(library_path()) for c in " :"):
+        return f"LD_PRELOAD cannot hold the path {library_path()} (a space or colon): set ESM_LITE_CACHE to another folder"
     if not library_path().exists() and not (shutil.which("cc") or shutil.which("gcc")):
         return "building the preloaded library needs a C compiler (cc or gcc; Debian: apt install gcc)"
     return None
 
 
 def build_library() -> Path:
-    """The preloaded library, compiled once (about a second)."""
+    """The preloaded library, compiled once (about a second); atomic, as a sweep's commands may build it at once."""
     path = library_path()
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        src = path.with_suffix(".c")
+        src, tmp = path.with_suffix(f".{os.getpid()}.c"), path.with_suffix(f".{os.getpid()}.so")
         src.write_text(SOURCE)
-        compiler = shutil.which("cc") or shutil.which("gcc")
-        tmp = path.with_suffix(f".{os.getpid()}.so")
-        subprocess.run([compiler, "-shared", "-fPIC", "-o", str(tmp), str(src)], check=True)
-        os.replace(tmp, path)  # atomic: a sweep's processes may build it at once
+        try:
+            subprocess.run([shutil.which("cc") or shutil.which("gcc"), "-shared", "-fPIC", "-o", str(tmp), str(src)],
+                           check=True)
+            os.replace(tmp, path)
+        finally:
+            src.unlink(missing_ok=True)
     return path
 
 
 def restart_with_avx512() -> None:
     """Restart this command (the same ``sys.orig_argv``) with the library preloaded, unless it is
-    already; a ValueError where it cannot be (no MKL, no AVX-512, no compiler)."""
+    already; a ValueError where it cannot be (not Linux, no MKL, no AVX-512, no compiler)."""
     if forced():
         return
     problem = unavailable()
     if problem:
         raise ValueError(f"--blas avx512: {problem}")
     if os.environ.get(RESTARTED):
-        raise RuntimeError(f"--blas avx512: restarted with LD_PRELOAD={os.environ.get('LD_PRELOAD')}, but MKL's "
-                           "CPU query is still not answered by it: use --blas default")
+        raise ValueError(f"--blas avx512: restarted with LD_PRELOAD={os.environ.get('LD_PRELOAD')}, but the library "
+                         f"is not loaded: delete {library_path()} (it is rebuilt), or use --blas default")
     lib = str(build_library())
     preload = " ".join(p for p in (lib, os.environ.get("LD_PRELOAD", "")) if p)
     sys.stdout.flush()
     sys.stderr.flush()
-    os.execve(sys.executable, [sys.executable, *sys.orig_argv[1:]], dict(os.environ, LD_PRELOAD=preload, **{RESTARTED: "1"}))
+    env = dict(os.environ, LD_PRELOAD=preload, **{RESTARTED: "1"})
+    os.execve(sys.executable, [sys.executable, *sys.orig_argv[1:]], env)
 
 
 def require(setting: str) -> None:
-    """Refuse to train with ``blas`` ``setting`` in a process whose kernels are the other ones."""
+    """Refuse to train or test with ``blas`` ``setting`` in a process whose kernels are the other ones."""
     if setting not in CHOICES:
         raise ValueError(f"--blas must be one of {', '.join(CHOICES)}, got {setting!r}")
     if setting == "avx512" and not forced():
-        raise ValueError("--blas avx512 needs MKL's AVX-512 kernels from the start of the process: `python -m esm_lite "
-                         "train/sweep/reproduce` restart themselves with them; in a notebook or a script of your own, "
-                         f"start Python with LD_PRELOAD={library_path()} (esm_lite.blas.build_library() builds it)")
+        raise ValueError("a --blas avx512 run needs MKL's AVX-512 kernels from the start of the process: `python -m "
+                         "esm_lite train`, `evaluate`, `reproduce` and `sweep` (with --backend local) restart themselves "
+                         "with them; in a notebook, a script or a Ray worker, start Python with "
+                         f"LD_PRELOAD={library_path()} (esm_lite.blas.build_library() builds it)")
     if setting == "default" and forced():
-        raise ValueError("this process forces MKL's AVX-512 kernels (LD_PRELOAD holds "
-                         f"{os.environ.get('LD_PRELOAD')}), which change a --blas default run's numbers: "
-                         "pass --blas avx512, or start Python without that LD_PRELOAD")
+        raise ValueError(f"this process runs MKL's AVX-512 kernels ({LIBRARY} is preloaded), which change a --blas "
+                         "default run's numbers: run the --blas default runs in a command of their own, without that "
+                         "LD_PRELOAD")

@@ -136,8 +136,9 @@ def reproduce_command(args) -> int:
         if args.plan:
             print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers))
             return 0
-        if args.name != "tabular" and any(j.config.blas == "avx512" for j in reproduce.jobs(
-                reproduce.get(args.name), args.scale, args.out, args.data, args.seeds)):
+        planned = [] if args.name == "tabular" else reproduce.jobs(reproduce.get(args.name), args.scale, args.out,
+                                                                     args.data, args.seeds)
+        if args.backend == "local" and any(j.config.blas == "avx512" and j.action != "skip" for j in planned):
             blas.restart_with_avx512()  # before the plan is printed: the restarted command prints it
         print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers,
                                   ending="starting what is left"), flush=True)
@@ -195,6 +196,12 @@ def sweep_command(args) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    if args.backend == "local" and any(j.config.blas == "avx512" and j.action != "skip" for j in jobs):
+        try:  # before any worker starts: they inherit the kernels (esm_lite.blas)
+            blas.restart_with_avx512()
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
     if args.dry_run:
         for job in jobs:
             print(f"{job.action:6s} {job.out}")
@@ -263,7 +270,8 @@ def evaluate_command(args) -> int:
         runs = list(dict.fromkeys(p.resolve() for p in found))  # each run once
         if args.episodes < 1:
             raise ValueError(f"--episodes {args.episodes}: give at least 1")
-        kernels = {json.loads((r / "config.json").read_text()).get("settings", {}).get("blas", "default") for r in runs}
+        kernels = {json.loads((r / "config.json").read_text()).get("settings", {}).get("blas", "default")
+                   for r in runs}
         if "avx512" in kernels:  # a run trained with MKL's AVX-512 kernels is tested with them (esm_lite.blas)
             blas.restart_with_avx512()
     except (FileNotFoundError, ValueError) as err:

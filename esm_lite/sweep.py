@@ -29,7 +29,6 @@ from collections import defaultdict
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from . import blas
 from .config import TrainConfig
 from .runs import Run, invocation
 
@@ -212,8 +211,6 @@ def run_sweep(jobs: list[Job], backend: str = "local", workers: int | None = Non
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
     todo = [j for j in jobs if j.action != "skip"]
-    if backend == "local" and any(j.config.blas == "avx512" for j in todo):
-        blas.restart_with_avx512()  # before any worker starts: they inherit the kernels (esm_lite.blas)
     counts = {a: sum(j.action == a for j in jobs) for a in ("start", "resume", "skip")}
     past = sum(j.past_budget for j in jobs)
     log(f"sweep: {len(jobs)} runs: {counts['start']} to start, {counts['resume']} to continue, "

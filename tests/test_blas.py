@@ -85,4 +85,17 @@ def test_a_process_with_the_kernels_refuses_a_default_run(tmp_path):
     code = "from esm_lite import blas; assert blas.forced(); blas.require('default')"
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode != 0
-    assert "pass --blas avx512" in done.stderr
+    assert "a command of their own" in done.stderr
+
+
+@pytest.mark.skipif(blas.unavailable() is not None, reason=f"--blas avx512 cannot run here: {blas.unavailable()}")
+def test_a_local_sweep_restarts_before_its_workers_start(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", blas.RESTARTED)}
+    done = subprocess.run([sys.executable, "-m", "esm_lite", "sweep", "--task", "point-umaze", "--steps", "600",
+                           "--blas", "avx512", "--seeds", "0", "--out", str(tmp_path / "sweep"), "--workers", "1",
+                           "--no-progress"], cwd=ROOT, env=dict(env, ESM_LITE_CACHE=str(tmp_path / "cache")),
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("sweep: 1 runs") == 1  # the plan is printed once, by the restarted command
+    config = json.loads(next((tmp_path / "sweep").glob("*/seed0/config.json")).read_text())
+    assert config["settings"]["blas"] == "avx512" and config["status"] == "finished"
