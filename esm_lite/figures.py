@@ -574,8 +574,10 @@ PRECISION_RUNS = (  # (task, the default's runs (fp32), the seeds of them compar
     ("point-smaze", "fig2/point-smaze/successor-esm", (0, 1, 2),
      "benchmarks/speed/bf16/point-smaze/successor-esm_precision=bf16"),
 )
-BLAS_RUNS = (  # (task, the default's runs (MKL's own kernels), the seeds compared, the --blas avx512 runs), under data/
-    ("fetch-push", "fig3-matched/fetch-push/successor-her_successor_batches=1", (0, 1, 2),
+BLAS_RUNS = (  # (task, the default's runs (MKL's own kernels), the seeds compared, the --blas avx512 runs), under data/;
+    # the default's runs of push are in two folders, seeds 0-2 and 3-5: a tuple of (folder, its seeds)
+    ("fetch-push", (("fig3-matched/fetch-push/successor-her_successor_batches=1", (0, 1, 2)),
+                    ("benchmarks/fetch-push/default", (3, 4, 5))), (0, 1, 2, 3, 4, 5),
      "benchmarks/speed/blas/fetch-push/successor-her_blas=avx512"),
     ("point-smaze", "fig2/point-smaze/successor-esm", (0, 1, 2),
      "benchmarks/speed/blas/point-smaze/successor-esm_blas=avx512"),
@@ -588,7 +590,7 @@ def _against_default(data, runs, key: str, values: tuple, title: str, reproducti
     """Test success (median, 25th-75th percentile over seeds) of the default's stored runs and of the
     same settings and seeds with ``key`` = ``values[1]``, one panel per entry of ``runs`` whose runs
     with it exist, each read to the env steps both hold (the precision and blas figures)."""
-    panels = [(task, Path(data) / base, seeds, Path(data) / other) for task, base, seeds, other in runs
+    panels = [(task, base, seeds, Path(data) / other) for task, base, seeds, other in runs
               if (Path(data) / other).is_dir()]
     if not panels:
         raise FileNotFoundError(f"no --{key} {values[1]} runs under {Path(data)}; "
@@ -596,17 +598,24 @@ def _against_default(data, runs, key: str, values: tuple, title: str, reproducti
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 5.0), squeeze=False, sharey=True)
     for ax, (task, base, seeds, other) in zip(axes[0], panels):
         read = curves_on_step_grid if task.startswith("point-") else load_curves  # maze epochs differ in steps
+        name = other.name.split("_")[0]
+        parts = [(Path(data) / f, s) for f, s in ((base, seeds),) if isinstance(base, str)] or \
+            [(Path(data) / f, s) for f, s in base]  # the default's runs: one folder, or (folder, seeds) pairs
+        defaults = [read(f.parent, seeds=s)[f.name] for f, s in parts if f.is_dir()]
         curves = {}
-        for folder, label in zip((base, other), values):
-            if not folder.is_dir():  # a reproduction re-runs only the runs with the setting
-                continue
-            curves[f"{folder.name.split('_')[0]}_{key}={label}"] = read(folder.parent, seeds=seeds)[folder.name]
+        if defaults:  # a reproduction re-runs only the runs with the setting
+            end = min(x[-1] for x, _, _ in defaults)
+            cut = [(x[x <= end], v[:, x <= end], n) for x, v, n in defaults]
+            if any(len(x) != len(cut[0][0]) or (x != cut[0][0]).any() for x, _, _ in cut):
+                raise ValueError(f"{task}: the default's runs in {[str(f) for f, _ in parts]} are not on one env-step grid")
+            curves[f"{name}_{key}={values[0]}"] = (cut[0][0], np.vstack([v for _, v, _ in cut]), sum(n for *_, n in cut))
+        curves[f"{name}_{key}={values[1]}"] = read(other.parent, seeds=seeds)[other.name]
         end = min(steps[-1] for steps, _, _ in curves.values())  # both read to the budget both hold
         curves = {m: (x[x <= end], v[:, x <= end], n) for m, (x, v, n) in curves.items()}
         plot_median_band(ax, curves, "test success rate (desired goal)")
         run = next(other.glob("seed*/"))
         st, last = json.loads((run / "config.json").read_text())["settings"], read_progress(run / "progress.csv")[-1]
-        ax.set_title(textwrap.fill(f"{task}: median, 25-75th pct; seeds {seeds[0]}-{seeds[-1]}; read to "
+        ax.set_title(textwrap.fill(f"{task}: median, 25-75th pct; seeds {min(seeds)}-{max(seeds)}; read to "
                                    f"{budget_text(curves)} env steps; {last['updates'] / last['env_steps']:.2f} "
                                    "updates per env step, "
                                    f"batch {st['batch_size']}, {st['layers']}x{st['hidden']}", 75), fontsize=9)

@@ -672,3 +672,6 @@ def test_the_blas_figure_sets_the_avx512_kernels_beside_the_defaults_runs_on_the
     assert labels == ["HER (successor) [blas=default] (3 seeds)", "HER (successor) [blas=avx512] (3 seeds)"]
     assert "read to 2,000 env steps" in fig.axes[0].get_title().replace("\n", " ")  # the budget both hold
     assert len(fig.axes) == 1  # no maze panels without their avx512 runs
+    write_runs(tmp_path, "fetch-push", "default", 6, [1000, 2000, 3000], figure="benchmarks")  # seeds 3-5 count
+    labels = [t.get_text() for t in blas_kernels(data=tmp_path).axes[0].get_legend().get_texts()]
+    assert labels == ["HER (successor) [blas=default] (6 seeds)", "HER (successor) [blas=avx512] (3 seeds)"]
