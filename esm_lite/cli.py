@@ -123,6 +123,7 @@ def site_command(args) -> int:
 
 def reproduce_command(args) -> int:
     from . import reproduce
+    from .sweep import need_avx512
 
     try:
         if args.list:
@@ -138,7 +139,7 @@ def reproduce_command(args) -> int:
             return 0
         planned = [] if args.name == "tabular" else reproduce.jobs(reproduce.get(args.name), args.scale, args.out,
                                                                      args.data, args.seeds)
-        if args.backend == "local" and any(j.config.blas == "avx512" and j.action != "skip" for j in planned):
+        if args.backend == "local" and need_avx512(planned):
             blas.restart_with_avx512()  # before the plan is printed: the restarted command prints it
         print(reproduce.plan_text(args.name, args.scale, args.out, args.data, args.seeds, args.workers,
                                   ending="starting what is left"), flush=True)
@@ -188,7 +189,7 @@ def draw_figure(args) -> int:
 
 
 def sweep_command(args) -> int:
-    from .sweep import parse_grid, plan, run_sweep
+    from .sweep import need_avx512, parse_grid, plan, run_sweep
 
     settings = {f.name: getattr(args, f.name) for f in config_fields() if f.name != "seed"}
     try:
@@ -196,7 +197,7 @@ def sweep_command(args) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    if args.backend == "local" and any(j.config.blas == "avx512" and j.action != "skip" for j in jobs):
+    if args.backend == "local" and need_avx512(jobs):
         try:  # before any worker starts: they inherit the kernels (esm_lite.blas)
             blas.restart_with_avx512()
         except ValueError as err:

@@ -599,8 +599,8 @@ def _against_default(data, runs, key: str, values: tuple, title: str, reproducti
     for ax, (task, base, seeds, other) in zip(axes[0], panels):
         read = curves_on_step_grid if task.startswith("point-") else load_curves  # maze epochs differ in steps
         name = other.name.split("_")[0]
-        parts = [(Path(data) / f, s) for f, s in ((base, seeds),) if isinstance(base, str)] or \
-            [(Path(data) / f, s) for f, s in base]  # the default's runs: one folder, or (folder, seeds) pairs
+        pairs = [(base, seeds)] if isinstance(base, str) else base  # the default's runs: one folder, or (folder, seeds) pairs
+        parts = [(Path(data) / f, s) for f, s in pairs]
         defaults = [read(f.parent, seeds=s)[f.name] for f, s in parts if f.is_dir()]
         curves = {}
         if defaults:  # a reproduction re-runs only the runs with the setting

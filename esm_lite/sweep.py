@@ -100,6 +100,12 @@ def setting_name(config: TrainConfig, keys) -> str:
     return "_".join(parts)
 
 
+def need_avx512(jobs: list) -> bool:
+    """Whether a job still to run asks for MKL's AVX-512 kernels (``--blas avx512``): the command
+    must then restart with them before any worker starts (esm_lite.blas)."""
+    return any(j.config.blas == "avx512" and j.action != "skip" for j in jobs)
+
+
 def plan(settings: dict, grid: dict, seeds, out: str | os.PathLike) -> list[Job]:
     """The jobs of a sweep, every one validated, and every existing folder checked to hold
     the same settings, before any work."""
