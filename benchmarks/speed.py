@@ -9,6 +9,8 @@
     python benchmarks/speed.py bound --blas avx512     # one update's cost with them
     python benchmarks/speed.py matmul [--blas avx512]  # one thread's 256x256 product: us, GFLOPS
     python benchmarks/speed.py bound --compile         # with each network through torch.compile
+    python benchmarks/speed.py compare --before HEAD --after-args="--torch-threads 2"   # both cores for one run
+    python benchmarks/speed.py reductions              # which reductions change bits between 1 and 2 threads
 
 The three runs (``RUNS``): fetch-push with its default (successor) critic, fetch-push with the UVFA critic,
 and point-smaze with ESM on the successor critic (Fig. 2's ESM), each a short ``python -m esm_lite train``.
@@ -188,6 +190,27 @@ def matmul(n: int = 256, repeat: int = 500) -> None:
           f"{1e6 * spent:.0f} us, {2 * n ** 3 / spent / 1e9:.0f} GFLOPS")
 
 
+def reductions(draws: int = 200) -> None:
+    """Which reductions of a 256x256 float32 tensor (a 3x256 network's hidden weight) change their last bits
+    between one and two torch threads: why ``--torch-threads 2`` gives equal rows on the runs of ``RUNS``
+    (measured there, not guaranteed for every setting)."""
+    import torch
+
+    ops = {"x.sum()": torch.sum, "linalg.vector_norm(x)": torch.linalg.vector_norm,
+           "_foreach_norm([x]) (clip_grad_norm_)": lambda x: torch._foreach_norm([x])[0],
+           "x.sum(0) (a bias gradient)": lambda x: x.sum(0), "x @ x (MKL)": lambda x: x @ x}
+    differ = dict.fromkeys(ops, 0)
+    for seed in range(draws):
+        x = torch.randn(256, 256, generator=torch.Generator().manual_seed(seed))
+        for name, op in ops.items():
+            torch.set_num_threads(1)
+            one = op(x)
+            torch.set_num_threads(2)
+            differ[name] += not torch.equal(one, op(x))
+    for name, n in differ.items():
+        print(f"{name}: differs between 1 and 2 threads in {n} of {draws} random 256x256 tensors")
+
+
 def _run(tree: Path, args: list, steps: int, out: Path) -> float:
     """Train in ``tree``'s code into ``out``; return env steps per second of its training (progress.csv wall_s)."""
     env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
@@ -218,8 +241,9 @@ def compare(before: str, names: list, repeat: int, after_args: list = ()) -> Non
             print(f"before: {before}; after: this tree ({head}{' + uncommitted changes' if dirty else ''})"
                   + (f" with {' '.join(after_args)}" if after_args else "") + "; "
                   f"{repeat} run(s) of each, alternating; {os.cpu_count()} CPUs")
-            print("| run | env steps | before: env steps/s | after: env steps/s | ratio | progress.csv, rollouts.csv equal |")
-            print("|---|---|---|---|---|---|")
+            print("| run | env steps | before: env steps/s | after: env steps/s | ratio | progress.csv, rollouts.csv equal "
+                  "| each run, before / after |")
+            print("|---|---|---|---|---|---|---|")
             for name in names:
                 args, steps = RUNS[name]
                 rates = {"before": [], "after": []}
@@ -229,7 +253,8 @@ def compare(before: str, names: list, repeat: int, after_args: list = ()) -> Non
                 equal = all(_rows(Path(tmp) / f"{name}-before-{i}" / f) == _rows(Path(tmp) / f"{name}-after-{i}" / f)
                             for i in range(repeat) for f in ("progress.csv", "rollouts.csv"))
                 b, a = statistics.median(rates["before"]), statistics.median(rates["after"])
-                print(f"| {name} | {steps:,} | {b:.1f} | {a:.1f} | {a / b:.2f} | {'yes' if equal else 'NO'} |",
+                print(f"| {name} | {steps:,} | {b:.1f} | {a:.1f} | {a / b:.2f} | {'yes' if equal else 'NO'} | "
+                      f"{', '.join(f'{r:.1f}' for r in rates['before'])} / {', '.join(f'{r:.1f}' for r in rates['after'])} |",
                       flush=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
@@ -249,6 +274,7 @@ def main(argv=None) -> None:
                    help="MKL's matrix-product kernels (--blas; avx512 restarts this command with them)")
     m = sub.add_parser("matmul", help="one thread's 256x256 product: us and GFLOPS")
     m.add_argument("--blas", choices=("default", "avx512"), default="default", help="MKL's kernels (--blas)")
+    sub.add_parser("reductions", help="which reductions change their bits between 1 and 2 threads")
     c = sub.add_parser("compare", help="the commit before a change against this tree")
     c.add_argument("--before", required=True, help="a git revision (commit, tag, branch)")
     c.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
@@ -261,6 +287,8 @@ def main(argv=None) -> None:
         if a.blas == "avx512":
             blas.restart_with_avx512()
         return matmul()
+    if a.command == "reductions":
+        return reductions()
     a.runs = a.runs or list(RUNS)
     unknown = [r for r in a.runs if r not in RUNS]
     if unknown:

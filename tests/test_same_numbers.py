@@ -74,3 +74,25 @@ def test_the_plain_update_is_a_different_code_path():
     assert plain.psi_opt.param_groups[0]["foreach"] is False and now.psi_opt.param_groups[0]["foreach"] is True
     batch = {"obs": torch.zeros(2, 10).numpy()}
     assert now.minibatch(batch) is not now.minibatch(batch)  # outside update nothing is kept
+
+
+@pytest.mark.parametrize("critic", ["uvfa", "successor"])
+def test_two_threads_give_the_rows_of_one(critic, tmp_path):
+    """``--torch-threads 2`` (both cores for a run alone, docs/results/speed.md) splits the 3x256 products and
+    the elementwise work of an update between the threads, and no reduction these shapes run sums a whole
+    tensor of more than 32,768 elements (the one kind whose bits change with the thread count: ``python
+    benchmarks/speed.py reductions``), so the rows are those of one thread. Shown at the default width and
+    batch, where the work is large enough to be split."""
+    before = torch.get_num_threads()
+    settings = dict(task="fetch-reach", critic=critic, steps=600, cycles_per_epoch=2, n_test_episodes=10,
+                    eval_every=0, updates_per_cycle=10, updates_per_step=0.0, seed=4)
+    try:
+        for threads in (1, 2):
+            train_mod.train(TrainConfig.for_task(**settings, torch_threads=threads), tmp_path / str(threads),
+                            progress_bar=False)
+            assert torch.get_num_threads() == threads
+    finally:
+        torch.set_num_threads(before)
+    for f in ("progress.csv", "rollouts.csv"):
+        one, two = rows(tmp_path / "1" / f), rows(tmp_path / "2" / f)
+        assert len(one) > 1 and one == two, f"{critic}: {f} differs between 1 and 2 threads"
