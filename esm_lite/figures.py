@@ -22,6 +22,7 @@ import numpy as np
 
 from .methods import CRITICS, method, style
 from .runs import Run, read_progress
+from .stats import seeds_text as seed_range
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 VARIANT_LOOKS = (("-.", "s"), ("--", "^"), ((0, (8, 2, 1, 2)), "D"), ("-", "v"), (":", "x"), ((0, (1, 1)), "*"))
@@ -683,11 +684,21 @@ def _method_grids(folder: str | Path, methods, column: str, points: int = 60) ->
 
 
 def fig2_final_tests(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_COMPARISON) -> dict:
-    """{method: final test success of each seed} of the named methods under data/fig2/TASK/ (the last
-    evaluation of each run, runs still in progress left out as in ``completed_runs``)."""
+    """{method: {seed: (env steps, final test success)}} of the named methods under data/fig2/TASK/:
+    the last evaluation of each run, a run still in progress (config.json status "running") left out."""
     folder = Path(data) / "fig2" / task
-    return {m: [rows[-1]["test_success"] for rows in completed_runs(folder / m) if rows]
-            for m in methods if (folder / m).is_dir()}
+    out = {}
+    for m in methods:
+        runs = {}
+        for path in (folder / m).glob("seed*/progress.csv"):
+            config = path.parent / "config.json"
+            running = config.exists() and json.loads(config.read_text()).get("status") == "running"
+            rows = read_progress(path)
+            if rows and not running and path.parent.name[4:].isdigit():
+                runs[int(path.parent.name[4:])] = (int(rows[-1]["env_steps"]), rows[-1]["test_success"])
+        if runs:
+            out[m] = dict(sorted(runs.items()))
+    return out
 
 
 def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_COMPARISON):
@@ -697,8 +708,8 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
     ESM on the successor critic; no other folder is read) in the registry's colours, each method
     with its own line style and marker so that
     overlapping medians stay apart (ESM on top with hollow markers: in Fig. 4 it lies on OMEGA's);
-    the 25th-75th percentile band of each under its median in the left panel only (in the right one the
-    four overlap unreadably: docs/results/fig2.md has them), from data/fig2/TASK/ (``curves_on_step_grid``)."""
+    the 25th-75th percentile band of each under its median, from data/fig2/TASK/ (``curves_on_step_grid``);
+    the seeds and the budget are on the figure."""
     folder = Path(data) / "fig2" / task
     panels = (("test_success", "Fig. 2: test success (the desired goal)"),
               ("behavior_success", "Fig. 4: rollouts reaching their own behaviour goal"))
@@ -716,9 +727,8 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
                           markevery=(every // 2, every)) if m == "successor-esm" else dict(markersize=5, markevery=every)
             ax.plot(x, np.median(v, axis=0), color=look["color"], lw=2, linestyle=linestyle, marker=marker,
                     label=f"{look['label']} ({n} seeds)", **on_top)
-            if column == "test_success":
-                lo, hi = np.percentile(v, [25, 75], axis=0)
-                ax.fill_between(x, lo, hi, color=look["color"], alpha=0.1, lw=0)
+            lo, hi = np.percentile(v, [25, 75], axis=0)
+            ax.fill_between(x, lo, hi, color=look["color"], alpha=0.15, lw=0)
         ax.set_ylim(-0.03, 1.03)
         ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
@@ -729,9 +739,12 @@ def selection_lite(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_
     axes[1].set_ylabel("share of rollouts reaching their own\nbehaviour goal (median)", fontsize=9)
     axes[1].yaxis.set_tick_params(labelleft=True)
     axes[0].legend(fontsize=7, loc="upper left")
-    fig.text(0.5, 0.005, f"{task}: medians over seeds (ESM drawn on top, hollow markers); shaded, left: "
-             "25th-75th percentile; right: the bands are in docs/results/fig2.md",
-             ha="center", va="bottom", fontsize=8, color="0.3")
+    finals = fig2_final_tests(data, task, methods)
+    seeds = " or ".join(sorted({seed_range(runs) for runs in finals.values()}))
+    ends = [steps for runs in finals.values() for steps, _ in runs.values()]
+    fig.text(0.5, 0.005, f"{task}: median over seeds {seeds} (ESM drawn on top, hollow markers), shaded 25th-75th "
+             f"percentile; {min(ends):,}-{max(ends):,} env steps per run", ha="center", va="bottom",
+             fontsize=8, color="0.3")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return fig
 
@@ -876,15 +889,17 @@ def push_goal_shares(data: str | Path = DATA, task: str = "fetch-push", warmup: 
 def push_psi_rank(data: str | Path = DATA, task: str = "fetch-push", until: int = 80_000):
     """Notebook 04's look at ESM's psi on push (``data/fig2/TASK/successor-esm``): the effective
     rank of Psi over 256 buffer transitions (progress.csv psi_rank; 1 = every row one direction)
-    against env steps up to ``until``, one line and colour per seed."""
+    against env steps up to ``until``, one line per seed, each in ESM's colour with its own dash (the
+    colours of the other methods stay theirs)."""
     seeds = sorted((Path(data) / "fig2" / task / "successor-esm").glob("seed*/progress.csv"))
     if not seeds:
         raise FileNotFoundError(f"no ESM runs under {Path(data) / 'fig2' / task / 'successor-esm'}")
     fig, ax = plt.subplots(figsize=(6.2, 3.6))
     for n, path in enumerate(seeds):
         rows = [r for r in read_progress(path) if r["env_steps"] <= until]
-        ax.plot([r["env_steps"] for r in rows], [r["psi_rank"] for r in rows], color=plt.cm.Dark2(n % 8), lw=1.5,
-                label=path.parent.name.replace("seed", "seed "))
+        dash = ("-", "--", ":", "-.")[n % 4]
+        ax.plot([r["env_steps"] for r in rows], [r["psi_rank"] for r in rows], color=style("successor-esm")["color"],
+                linestyle=dash, lw=1.5, label=path.parent.name.replace("seed", "seed "))
     ax.axhline(1, color="k", ls=":", lw=0.8)
     ax.text(0.01 * until, 0.95, "1: every row of \u03a8 one direction", ha="left", va="top", fontsize=7, color="0.3")
     ax.set(xlabel="env steps", ylabel="effective rank of \u03a8 (of 64 dimensions)", xlim=(0, until))

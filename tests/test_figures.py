@@ -377,7 +377,7 @@ def test_selection_lite_draws_two_panels_of_medians_in_the_registry_colours(tmp_
         assert len({(line.get_linestyle(), line.get_marker()) for line in lines}) == 2  # overlapping medians apart
         her, esm = lines  # ESM on top, hollow markers: in Fig. 4 its median lies on OMEGA's
         assert esm.get_zorder() > her.get_zorder() and esm.get_markerfacecolor() == "none"
-    assert len(panels[0].collections) == 2 and not panels[1].collections  # a band per method, left panel only
+    assert len(panels[0].collections) == 2 and len(panels[1].collections) == 2  # a band per method in each panel
     assert "Fig. 2" in panels[0].get_title() and "Fig. 4" in panels[1].get_title()
     assert "test success" in panels[0].get_ylabel() and "own" in panels[1].get_ylabel()  # each panel says what it shows
     assert not fig._suptitle
@@ -435,14 +435,16 @@ def test_push_goal_shares_gives_the_share_of_goals_reached_and_below_the_table(t
         push_goal_shares(data=tmp_path / "none")
 
 
-def test_push_psi_rank_draws_the_rank_alone_one_colour_per_seed(tmp_path):
+def test_push_psi_rank_draws_the_rank_alone_in_esms_colour_one_dash_per_seed(tmp_path):
+    from esm_lite.methods import style
     from esm_lite.figures import push_psi_rank
     fake_push_esm_runs(tmp_path)
     fig = push_psi_rank(data=tmp_path, until=1500)
     (ax,) = fig.axes  # no twin axis
     seeds = [line for line in ax.get_lines() if line.get_label().startswith("seed")]
     assert [line.get_label() for line in seeds] == ["seed 0", "seed 1"]
-    assert len({tuple(np.atleast_1d(line.get_color())) for line in seeds}) == 2
+    assert all(line.get_color() == style("successor-esm")["color"] for line in seeds)  # the method's colour
+    assert len({line.get_linestyle() for line in seeds}) == 2
     assert all(list(line.get_xdata()) == [1000.0] for line in seeds)  # cut at until
     with pytest.raises(FileNotFoundError):
         push_psi_rank(data=tmp_path / "none")
@@ -561,7 +563,8 @@ def test_selection_lite_reads_only_the_methods_it_names(tmp_path):
         finals = fig2_final_tests(data=tmp_path, task="point-medium")
     labels = [line.get_label() for line in fig.axes[0].get_lines()]
     assert labels == ["HER (UVFA) (3 seeds)", "ESM (successor) (3 seeds)"]
-    assert list(finals) == ["uvfa-her", "successor-esm"] and all(len(v) == 3 for v in finals.values())
+    assert list(finals) == ["uvfa-her", "successor-esm"] and all(list(v) == [0, 1, 2] for v in finals.values())
+    assert "seeds 0-2" in fig.texts[0].get_text()
 
 
 def test_a_run_still_in_progress_does_not_cut_the_curves_of_finished_seeds(tmp_path):

@@ -109,7 +109,7 @@ def required(notebook: str):
     return all_cells[:end]
 
 
-@pytest.mark.parametrize("notebook", ["01", "02"])
+@pytest.mark.parametrize("notebook", ["01", "02", "03", "04"])
 def test_section_estimates_add_up_to_the_stated_total_and_fit_the_lab(notebook):
     part = required(notebook)
     stated = int(re.search(r"\(about (\d+) minutes", part[0].source).group(1))
@@ -121,7 +121,7 @@ def test_section_estimates_add_up_to_the_stated_total_and_fit_the_lab(notebook):
     assert all("*Estimated time:" in c.source for c in headings), "every required section states its time"
 
 
-@pytest.mark.parametrize("notebook", ["01", "02"])
+@pytest.mark.parametrize("notebook", ["01", "02", "03", "04"])
 def test_markdown_cells_are_short_and_required_exercises_have_checks(notebook):
     for i, c in enumerate(cells(notebook)):
         if c.cell_type == "markdown":
