@@ -333,6 +333,9 @@ def main(argv=None) -> int:
             print(f"error: {err}", file=sys.stderr)
             return 2
         rows = run.progress_path.read_text().strip().splitlines()
-        print(f"finished: {len(rows) - 1} epochs; last row: {rows[-1]}")
+        done = run.steps_done()
+        print(f"finished: {len(rows) - 1} epochs, {done:,} env steps"
+              + (f" (--steps {config.steps:,}: the last epoch ran to its end)" if done > config.steps else "")
+              + f"; last row: {rows[-1]}")
         print(f"results in {run.dir}/ (config.json, progress.csv, rollouts.csv, checkpoint.pt)")
     return 0

@@ -21,7 +21,7 @@ class TrainConfig:
     task: str = _f("fetch-reach", "task short name (see esm_lite.tasks.TASKS)")
     critic: str = _f("uvfa", "critic: uvfa (Fig. 1(a)) or successor (Fig. 1(c), Eq. (2)); fetch-push takes successor by default (esm_lite.tasks), every other task uvfa", choices=("uvfa", "successor"))
     goals: str = _f("her", "behaviour-goal selector (see esm_lite.goals.SELECTORS)")
-    steps: int = _f(5000, "budget of environment steps (training rollouts; evaluation not counted)", low=1)
+    steps: int = _f(5000, "budget of environment steps (training rollouts; evaluation not counted); the epoch in which it is spent runs to its end, so a run can end past it by up to one epoch (see --cycles-per-epoch, --eval-every)", low=1)
     seed: int = _f(0, "random seed of networks, exploration, sampling and environment resets", low=0)
     episodes_per_cycle: int = _f(2, "rollouts collected per cycle, stepped side by side", low=1)
     num_envs: int = _f(1, "1: a cycle's rollouts step side by side in this process; N > 1: in rounds of N environments, each in a subprocess of its own (gymnasium's AsyncVectorEnv), so that stepping runs in parallel; --episodes-per-cycle must be a multiple of N, and N = --episodes-per-cycle gives the rows of 1", low=1)

@@ -121,11 +121,13 @@ def steps_to(steps: np.ndarray, values: np.ndarray, level: float) -> float | Non
     return float(steps[hit[0]]) if hit.size else None
 
 
-def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, ylim=(-0.02, 1.02)) -> None:
+def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, ylim=(-0.02, 1.02),
+                     labels: dict | None = None) -> None:
     """Median line and 25th-75th percentile band of every variant on one axis, each in the
     colour and line style of its method (esm_lite.methods); where no method has two settings
     (``_KEY=VALUE``) in the panel, a setting keeps its critic's line style; where the curves end more than 5 % apart, each
-    label gives its last step; ``notes`` adds text to a label;
+    label gives its last step; ``notes`` adds text to a label; ``labels`` replaces a method's label (a
+    plain name for a folder's ``_KEY=VALUE`` settings);
     the y axis spans ``ylim`` (success rates: 0 to 1, a little below 0 so that a curve at 0 shows); when every
     median and quartile is 0, the panel says so."""
     used = set()
@@ -136,6 +138,7 @@ def plot_median_band(ax, curves: dict, ylabel: str, notes: dict | None = None, y
         median = np.median(values, axis=0)
         lo, hi = np.percentile(values, [25, 75], axis=0)
         look = style(name, i)
+        look["label"] = (labels or {}).get(name, look["label"])
         m = method(name)
         if one_each and m is not None and m.variant and m.critic:
             look["linestyle"] = CRITICS[m.critic][1]  # the only setting of its method here: its critic's line style
@@ -214,7 +217,7 @@ def fig3(data: str | Path = DATA, tasks=("fetch-push", "fetch-pick-place"), matc
     fig, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4), squeeze=False)
     for ax, task in zip(axes[0], present):
         curves = pooled_curves(data, task) if matched else load_curves(folder / task)
-        plot_median_band(ax, curves, "test success rate")
+        plot_median_band(ax, curves, "test success rate", labels=FACTOR_LABELS if matched else None)
         ax.set_title(f"{task}: median, 25-75th pct; budget {budget_text(curves)} steps\n"
                      f"{compute_text(folder / task)}", fontsize=10)
     fig.suptitle("Fig. 3 (lite): successor Q-net vs UVFA critic, HER"

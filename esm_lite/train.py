@@ -390,6 +390,10 @@ def _train(config, run, task, rng, pool, test_pool, rounds, capacity, command, r
                     reached.extend(episodes["success"].tolist())
                     moved.extend(goal_moved(episodes["ag"], episodes["length"], task.distance_threshold,
                                             task.goal_blocks).tolist())
+                    if counters["env_steps"] > bar.total:  # the budget is spent mid-epoch: the epoch runs to its end
+                        bar.total = counters["env_steps"]
+                        bar.set_description(f"{config.task} {config.critic}/{config.goals} seed {config.seed} "
+                                            f"(past --steps {config.steps:,}: finishing the epoch)", refresh=False)
                     bar.update(steps)
                 n_updates = updates_after(config, cycle_steps, counters)
                 if config.overlap:  # the next cycle's rollouts step while these updates run, with the actor as it is now

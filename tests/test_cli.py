@@ -26,3 +26,13 @@ def test_cli_help_names_every_command(capsys):
         main(["--help"])
     text = capsys.readouterr().out
     assert all(cmd in text for cmd in ("train", "sweep", "report", "figure"))
+
+
+def test_cli_says_when_the_last_epoch_ran_past_the_budget(tmp_path, capsys):
+    """A cycle is 2 rollouts of 50 steps here: --steps 150 is spent mid-cycle, the epoch runs to 200."""
+    base = ["train", "--task", "fetch-reach", "--cycles-per-epoch", "1", "--updates-per-cycle", "2", "--hidden", "16",
+            "--no-progress"]
+    assert main(base + ["--steps", "150", "--out", str(tmp_path / "past")]) == 0
+    assert "finished: 2 epochs, 200 env steps (--steps 150: the last epoch ran to its end)" in capsys.readouterr().out
+    assert main(base + ["--steps", "200", "--out", str(tmp_path / "exact")]) == 0
+    assert "finished: 2 epochs, 200 env steps; last row" in capsys.readouterr().out
