@@ -24,6 +24,7 @@ import numpy as np
 from .figures import behaviour_goal_stats, curves_on_step_grid, fig2_budget, moved_by_window, steps_to
 from .methods import style
 from .runs import read_progress
+from .utils import unknown_name
 
 
 def task_of(folder: str | Path) -> str:
@@ -355,7 +356,7 @@ ANALYSES = {"seeds": seeds, "methods": method_table, "heldout": heldout, "moved"
 def analyse(name: str, folder: str | Path, methods=None, **options) -> str:
     """The analysis ``name`` of the runs under ``folder``; an unknown name is refused with the known ones."""
     if name not in ANALYSES:
-        raise ValueError(f"unknown analysis {name!r}; choose one of: {', '.join(ANALYSES)}")
+        raise ValueError(unknown_name("analysis", name, ANALYSES))
     if not Path(folder).is_dir():
         raise FileNotFoundError(f"no folder {folder}: give a folder of METHOD/seedK runs (e.g. data/fig2/point-smaze)")
     kwargs = {"methods": tuple(methods)} if methods else {}

@@ -8,6 +8,7 @@ from . import blas
 from .config import TrainConfig, _flag
 from .figures import DATA, FIGURES, save
 from .train import config_fields, train
+from .utils import unknown_name
 
 # the settings no task sets a default for (a task may set the critic: fetch-push takes the successor critic)
 NOT_TASK_SET = ("task", "goals", "steps", "seed")
@@ -172,7 +173,7 @@ def notebooks_command(args) -> int:
 
 def draw_figure(args) -> int:
     if args.name not in FIGURES:
-        print(f"error: unknown figure {args.name!r}; choose one of: {', '.join(FIGURES)}", file=sys.stderr)
+        print(f"error: {unknown_name('figure', args.name, FIGURES)}", file=sys.stderr)
         return 2
     kwargs = {"data": args.data}
     if args.task:

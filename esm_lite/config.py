@@ -102,11 +102,12 @@ class TrainConfig:
     def validate(self) -> None:
         """Refuse impossible values with a message that names the setting and its range."""
         from .goals import SELECTORS
+        from .utils import unknown_name
         from .tasks import get_task
 
         get_task(self.task)
         if self.goals not in SELECTORS:
-            raise ValueError(f"unknown --goals {self.goals!r}; choose one of: {', '.join(SELECTORS)}")
+            raise ValueError(unknown_name("--goals", self.goals, SELECTORS))
         for f in fields(self):
             value, m = getattr(self, f.name), f.metadata
             if "choices" in m and value not in m["choices"]:

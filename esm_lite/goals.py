@@ -25,6 +25,7 @@ import torch
 from sklearn.neighbors import KernelDensity
 
 from . import matching
+from .utils import unknown_name
 
 
 class GoalSelector:
@@ -335,5 +336,5 @@ def make_selector(name: str, config=None):
     """The selector registered under ``name`` (``--goals``), with the settings of ``config``
     (n, k, k_g, n_g, selector_warmup, gamma; the TrainConfig defaults when None)."""
     if name not in SELECTORS:
-        raise ValueError(f"unknown goal selector {name!r}; choose one of: {', '.join(SELECTORS)}")
+        raise ValueError(unknown_name("goal selector", name, SELECTORS))
     return SELECTORS[name](config)

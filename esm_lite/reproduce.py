@@ -41,6 +41,7 @@ from pathlib import Path
 from .config import TrainConfig
 from .runs import Run, read_progress
 from .sweep import Job, check_jobs, run_sweep
+from .utils import unknown_name
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 OUT = Path("runs") / "reproduce"
@@ -199,7 +200,7 @@ def get(name: str) -> Reproduction:
     """The reproduction of ``name``; an unknown name is refused with every known one."""
     known = names()
     if name not in known:
-        raise ValueError(f"unknown reproduction {name!r}; choose one of: {', '.join(known)}")
+        raise ValueError(unknown_name("reproduction", name, known))
     return REPRODUCTIONS[name]
 
 
@@ -577,7 +578,8 @@ def list_text(data=DATA, workers: int | None = None) -> str:
                 from .exploration import METHODS
 
                 n = len(METHODS) * len(tabular_seeds(scale_of(reproduction, scale)))
-                cells.append(f"{n} runs, ~{n * TABULAR_S_PER_RUN / 60:.0f} min on one core")
+                core_s = n * TABULAR_S_PER_RUN
+                cells.append(f"{n} runs, {core_s / 3600:.2f} core-h, ~{core_s:.0f} s on one core")
                 continue
             try:
                 nowhere = Path("/nonexistent")  # from nothing done

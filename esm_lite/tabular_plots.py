@@ -182,6 +182,7 @@ def plot_selections(env: GridWorld, sampled_states, U_states, panels):
             row, col = env.cells[s]
             ax.text(col - 0.22, row - 0.22, str(order), ha="center", va="center", color="red", fontsize=7,
                     fontweight="bold", path_effects=[path_effects.withStroke(linewidth=2, foreground="white")], zorder=6)
+        ax.plot([], [], linestyle="none", marker="$1$", color="red", label="U (red: the order line 6 added it)")
         ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
     fig.tight_layout()
     return fig

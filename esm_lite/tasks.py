@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
+from .utils import unknown_name
+
 R, G = "r", "g"  # start and goal cells in a gymnasium-robotics maze map
 
 U_MAZE = [
@@ -268,7 +270,7 @@ def make_task_env(name: str) -> gym.Env:
 def get_task(name: str) -> Task:
     """The task of this short name; an unknown name is an error listing the known ones."""
     if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; choose one of: {', '.join(TASKS)}")
+        raise ValueError(unknown_name("task", name, TASKS))
     return TASKS[name]
 
 

@@ -1,6 +1,7 @@
-"""Seeding and the repository's one quick switch."""
+"""Seeding, the repository's one quick switch, and the error for an unknown name."""
 from __future__ import annotations
 
+import difflib
 import os
 import random
 
@@ -28,3 +29,11 @@ def set_seed(seed: int) -> np.random.Generator:
     except ImportError:
         pass
     return np.random.default_rng(int(seed))
+
+
+def unknown_name(kind: str, name, known) -> str:
+    """The message for an unknown ``name`` of ``kind``: the closest known names first, then every one."""
+    known = [str(k) for k in known]
+    close = difflib.get_close_matches(str(name), known, n=2, cutoff=0.6)
+    hint = f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+    return f"unknown {kind} {name!r}{hint}; choose one of: {', '.join(known)}"

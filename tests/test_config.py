@@ -27,9 +27,12 @@ def test_bad_settings_are_refused(overrides, message):
         TrainConfig.for_task("fetch-reach", **overrides)
 
 
-def test_unknown_task_is_refused():
-    with pytest.raises(ValueError, match="unknown task 'fetch'; choose one of: point-umaze"):
+def test_unknown_task_is_refused_with_the_closest_names():
+    with pytest.raises(ValueError, match=re.escape("unknown task 'fetch' (did you mean 'fetch-push' or 'fetch-reach'?); "
+                                                   "choose one of: point-umaze")):
         TrainConfig.for_task("fetch")
+    with pytest.raises(ValueError, match=re.escape("unknown task 'cartpole'; choose one of: point-umaze")):
+        TrainConfig.for_task("cartpole")  # nothing close: no guess
 
 
 def test_task_defaults_apply_and_overrides_win():
