@@ -184,7 +184,7 @@ REPRODUCTIONS = {r.name: r for r in (
                        folders=("benchmarks/point-umaze/*-her_n_step=16", "benchmarks/point-umaze/*-her_noise_beta=1.0"),
                        note="quick: point-umaze only, seeds 0-2 of 0-9, 20,000 of 40,000 env steps"),
                  figure={"budget": 40_000}),
-    Reproduction("tabular", "Notebook 01 Sec. 8: HER, ACHIEVED, OMEGA and ESM on the tabular U-maze (esm_lite.exploration)",
+    Reproduction("tabular", "Notebook 01's optional experiment in miniature: HER, ACHIEVED, OMEGA and ESM on the tabular U-maze (esm_lite.exploration)",
                  quick=Scale(seeds=(0, 1, 2), note="quick: seeds 0-2 of 0-9"), level=0.9),
 )}
 OVER_QUICK_BOUND = {
@@ -192,7 +192,7 @@ OVER_QUICK_BOUND = {
                     "(at 71,000 env steps), takes about 40 minutes to get there at the stored rate",
 }
 """Quick scales that take longer than QUICK_WALL_S here, and why none shorter shows the effect."""
-TABULAR_SEEDS = tuple(range(10))  # the tabular comparison's seeds (notebook 01, Sec. 8)
+TABULAR_SEEDS = tuple(range(10))  # the tabular comparison's seeds (notebook 01, the experiment in miniature)
 TABULAR_S_PER_RUN = 1.0  # measured here: 0.7 s (HER, ACHIEVED, OMEGA) and 1.9 s (ESM) per run of 300 episodes
 
 
@@ -549,7 +549,7 @@ def reproduce_tabular(reproduction: Reproduction, scale: Scale, out: Path, seeds
 
     env = gridworld(settings.maze, settings.slip)
     budget = settings.episodes * settings.horizon
-    lines = [f"key numbers, reproduced ({out}); no stored runs to compare (notebook 01, Sec. 8 draws them live)", "",
+    lines = [f"key numbers, reproduced ({out}); no stored runs to compare (notebook 01's experiment in miniature draws them live)", "",
              f"| method | seeds | median curve at {reproduction.level}: first step | seeds reaching {reproduction.level} "
              f"| first step at {reproduction.level}: median [95%] | final test: median [95%] | seeds whose buffer visited G |",
              "|---|---|---|---|---|---|---|"]
