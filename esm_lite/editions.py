@@ -34,7 +34,9 @@ NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 EDITIONS = ("student", "executed")
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
 NOTES = {  # what the cell tagged ``edition`` says in each edition (the source keeps its own text): one line
-    "student": "**Student edition:** replace each `raise NotImplementedError` by your code, then run the check cell below it.",
+    "student": ("**Student edition:** replace each `raise NotImplementedError` by your code, then run the check cell below "
+                "it; a wrong answer stops there with a hint (to go on without it, put the `raise` back: the notebook then "
+                "uses the reference)."),
     "executed": ("**Reading edition:** this notebook run at teaching scale, with its outputs and the exercises' "
                  "written-out solutions; students work in `notebooks/student/`."),
 }

@@ -806,11 +806,12 @@ def push_above_from(a: str = "successor-esm", b: str = "successor-her", data: st
     return float(xa[below[-1] + 1] if below.size else xa[0])
 
 
-def omega_selection(info: dict, task: str, start, margin: float = 0.3):
+def omega_selection(info: dict, task: str, start, margin: float = 0.3, run: str = ""):
     """Notebook 03's picture of one OMEGA selection (``OMEGASelector.inspect``'s ``info``): the
     maze zoomed to the achieved-goal candidates and the start ``start`` (x, y), axes in the maze's
     units, the log density of the achieved goals as a few shaded levels behind them, the candidates
-    whose Q from the start clears the cutoff (achievable) or not, and OMEGA's pick."""
+    whose Q from the start clears the cutoff (achievable) or not, and OMEGA's pick. ``run``: which run
+    and budget, for the title."""
     cands, q, pick = info["candidates"][0], info["q"][0], info["picks"][0]
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     draw_maze(ax, task)
@@ -834,7 +835,8 @@ def omega_selection(info: dict, task: str, start, margin: float = 0.3):
     ax.set_yticks(np.arange(np.ceil(2 * low[1]) / 2, high[1], 0.5))
     ax.set(xlabel="x (maze units; a corridor cell is 1 wide)", ylabel="y")
     ax.legend(loc="upper left", bbox_to_anchor=(-0.02, -0.16), ncol=2, fontsize=7, frameon=False)
-    ax.set_title(f"one OMEGA selection: {ok.sum()} of {len(q)} candidates achievable", fontsize=9)
+    ax.set_title(f"one OMEGA selection{f' ({run})' if run else ''}: {ok.sum()} of {len(q)} candidates achievable",
+                 fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -923,8 +925,10 @@ def live_push_goals(runs: dict):
     from .successor import load_run
 
     fig, axes = plt.subplots(1, len(runs), figsize=(3.1 * len(runs), 3.6), sharex=True, sharey=True, squeeze=False)
+    budgets = set()  # (seed, env steps) of each run, for the caption
     for ax, (name, run_dir) in zip(axes[0], runs.items()):
         config, _, buffer = load_run(run_dir)
+        budgets.add((config.seed, buffer.n_transitions))
         look = style(f"{config.critic}-{name}")
         rows = [r for r in read_rollouts(Path(run_dir) / "rollouts.csv") if r["episode"] >= config.selector_warmup]
         ag = np.concatenate([buffer.ag[i, : buffer.length[i] + 1] for i in range(len(buffer))])
@@ -940,8 +944,10 @@ def live_push_goals(runs: dict):
         ax.set_aspect("equal")
         ax.tick_params(labelsize=7)
     axes[0, 0].set_ylabel("y (m)", fontsize=8)
-    fig.text(0.5, 0.0, "grey: block positions in the buffer; coloured: behaviour goals after the warm-up "
-             "(numbers: goals at one position)", ha="center", va="bottom", fontsize=7, color="0.3")
+    runs_text = "; ".join(f"seed {seed}, {steps:,} env steps" for seed, steps in sorted(budgets))
+    fig.text(0.5, 0.0, f"one run per selector ({runs_text}{' each' if len(budgets) == 1 else ''}). grey: block positions "
+             "in the buffer; coloured: behaviour goals after the warm-up (numbers: goals at one position)",
+             ha="center", va="bottom", fontsize=7, color="0.3")
     fig.tight_layout(rect=(0, 0.09, 1, 1))
     return fig
 

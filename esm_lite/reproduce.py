@@ -145,12 +145,13 @@ REPRODUCTIONS = {r.name: r for r in (
                  ("fig2/fetch-push/successor-her", "fig2/fetch-push/successor-achieved",
                   "fig2/fetch-push/successor-omega", "fig2/fetch-push/successor-esm"),
                  replace(PUSH_QUICK, figure={"until": 18_000}), runs_of="fetch-explore"),
-    Reproduction("precision", "--precision bf16 on the default's settings and seeds 0-2: fetch-push (successor) and point-smaze (ESM)",
+    Reproduction("precision", "--precision bf16 on the default's settings and seeds 0-2: fetch-push (successor; to the 101,000-102,000 "
+                 "env steps where the stored runs were stopped) and point-smaze (ESM)",
                  ("benchmarks/speed/bf16/*/*",),
                  Scale(seeds=(0,), steps=10_000, folders=("benchmarks/speed/bf16/point-smaze/*",),
                        note="quick: point-smaze only, seed 0 of 0-2, 10,000 of 30,000 env steps")),
-    Reproduction("blas", "--blas avx512 (MKL's AVX-512 kernels) on the default's settings and seeds 0-2: fetch-push "
-                 "(successor), point-smaze (ESM on the successor critic, HER on UVFA)",
+    Reproduction("blas", "--blas avx512 (MKL's AVX-512 kernels) on the default's settings: fetch-push (successor, seeds "
+                 "0-5), point-smaze (ESM on the successor critic, HER on UVFA, seeds 0-2)",
                  ("benchmarks/speed/blas/*/*",),
                  Scale(seeds=(0,), steps=10_000, folders=("benchmarks/speed/blas/point-smaze/*",),
                        note="quick: point-smaze only, seed 0 of 0-2, 10,000 of 30,000 env steps")),
@@ -584,7 +585,7 @@ def list_text(data=DATA, workers: int | None = None) -> str:
             try:
                 nowhere = Path("/nonexistent")  # from nothing done
                 total, _ = cost(jobs(reproduction, scale, nowhere, data), nowhere, Path(data), workers)
-                cells.append(f"{total.runs} runs, {total.core_s / 3600:.2f} core-h, ~{hours(total.wall_s)}")
+                cells.append(f"{total.runs} run{'s' * (total.runs != 1)}, {total.core_s / 3600:.2f} core-h, ~{hours(total.wall_s)}")
             except (FileNotFoundError, ValueError) as err:
                 cells.append(f"- ({err})")
         note = reproduction.quick.note.removeprefix("quick: ")
