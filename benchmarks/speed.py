@@ -11,6 +11,7 @@
     python benchmarks/speed.py bound --compile         # with each network through torch.compile
     python benchmarks/speed.py compare --before HEAD --after-args="--torch-threads 2"   # both cores for one run
     python benchmarks/speed.py reductions              # which reductions change bits between 1 and 2 threads
+    python benchmarks/speed.py twin                    # the maze update with one critic against two (twin Q)
 
 The three runs (``RUNS``): fetch-push with its default (successor) critic, fetch-push with the UVFA critic,
 and point-smaze with ESM on the successor critic (Fig. 2's ESM), each a short ``python -m esm_lite train``.
@@ -211,6 +212,31 @@ def reductions(draws: int = 200) -> None:
         print(f"{name}: differs between 1 and 2 threads in {n} of {draws} random 256x256 tensors")
 
 
+def twin(repeat: int = 5, n: int = 100) -> None:
+    """One point-smaze ESM update (its defaults: twin Q) against the same update with one critic (``twin_q`` 0),
+    ``repeat`` times each, alternating, ``n`` updates per measurement, 1 thread. Two critics batched into one
+    network would still do at least one critic's work, so the one-critic update bounds what batching could save
+    (the rows of twin Q stay those of two critics only if the batched kernels give the same bits)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import torch
+    from foundation import update_cost
+
+    from esm_lite.config import TrainConfig
+    from esm_lite.tasks import get_task
+
+    torch.set_num_threads(1)
+    env = get_task("point-smaze").make_env()
+    configs = {k: TrainConfig.for_task("point-smaze", critic="successor", goals="esm", twin_q=k) for k in (1, 0)}
+    costs = {k: [] for k in configs}
+    for _ in range(repeat):
+        for k, config in configs.items():
+            costs[k].append(1000 * update_cost(config, env, n))
+    for k, ms in costs.items():
+        print(f"point-smaze ESM, twin_q {k}: one update {statistics.median(ms):.2f} ms (median of {repeat} x {n} "
+              f"updates; each {', '.join(f'{x:.2f}' for x in ms)})")
+    print(f"two critics / one: {statistics.median(costs[1]) / statistics.median(costs[0]):.2f}")
+
+
 def _run(tree: Path, args: list, steps: int, out: Path) -> float:
     """Train in ``tree``'s code into ``out``; return env steps per second of its training (progress.csv wall_s)."""
     env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
@@ -275,6 +301,7 @@ def main(argv=None) -> None:
     m = sub.add_parser("matmul", help="one thread's 256x256 product: us and GFLOPS")
     m.add_argument("--blas", choices=("default", "avx512"), default="default", help="MKL's kernels (--blas)")
     sub.add_parser("reductions", help="which reductions change their bits between 1 and 2 threads")
+    sub.add_parser("twin", help="the maze ESM update with one critic against two (twin Q)")
     c = sub.add_parser("compare", help="the commit before a change against this tree")
     c.add_argument("--before", required=True, help="a git revision (commit, tag, branch)")
     c.add_argument("runs", nargs="*", help=f"of {list(RUNS)} (default: all)")
@@ -289,6 +316,8 @@ def main(argv=None) -> None:
         return matmul()
     if a.command == "reductions":
         return reductions()
+    if a.command == "twin":
+        return twin()
     a.runs = a.runs or list(RUNS)
     unknown = [r for r in a.runs if r not in RUNS]
     if unknown:
