@@ -583,9 +583,9 @@ BLAS_RUNS = (  # (task, the default's runs (MKL's own kernels), the seeds compar
     ("fetch-push", (("fig3-matched/fetch-push/successor-her_successor_batches=1", (0, 1, 2)),
                     ("benchmarks/fetch-push/default", (3, 4, 5))), (0, 1, 2, 3, 4, 5),
      "benchmarks/speed/blas/fetch-push/successor-her_blas=avx512"),
-    ("point-smaze", "fig2/point-smaze/successor-esm", (0, 1, 2),
+    ("point-smaze", "fig2/point-smaze/successor-esm", tuple(range(10)),
      "benchmarks/speed/blas/point-smaze/successor-esm_blas=avx512"),
-    ("point-smaze", "fig2/point-smaze/uvfa-her", (0, 1, 2),
+    ("point-smaze", "fig2/point-smaze/uvfa-her", tuple(range(10)),
      "benchmarks/speed/blas/point-smaze/uvfa-her_blas=avx512"),
 )
 

@@ -151,10 +151,10 @@ REPRODUCTIONS = {r.name: r for r in (
                  Scale(seeds=(0,), steps=10_000, folders=("benchmarks/speed/bf16/point-smaze/*",),
                        note="quick: point-smaze only, seed 0 of 0-2, 10,000 of 30,000 env steps")),
     Reproduction("blas", "--blas avx512 (MKL's AVX-512 kernels) on the default's settings: fetch-push (successor, seeds "
-                 "0-5), point-smaze (ESM on the successor critic, HER on UVFA, seeds 0-2)",
+                 "0-5), point-smaze (ESM on the successor critic, HER on UVFA, seeds 0-9)",
                  ("benchmarks/speed/blas/*/*",),
                  Scale(seeds=(0,), steps=10_000, folders=("benchmarks/speed/blas/point-smaze/*",),
-                       note="quick: point-smaze only, seed 0 of 0-2, 10,000 of 30,000 env steps")),
+                       note="quick: point-smaze only, seed 0 of 0-9, 10,000 of 30,000 env steps")),
     Reproduction("critics", "The critic benchmark: UVFA and the successor critic's readings of phi, fetch-reach and push",
                  ("benchmarks/critics/fetch-reach/*", "benchmarks/critics/fetch-push/*"),
                  Scale(folders=("benchmarks/critics/fetch-reach/*",), note="quick: fetch-reach only"), level=0.9),
