@@ -102,8 +102,8 @@ class TrainConfig:
     def validate(self) -> None:
         """Refuse impossible values with a message that names the setting and its range."""
         from .goals import SELECTORS
-        from .utils import unknown_name
         from .tasks import get_task
+        from .utils import unknown_name
 
         get_task(self.task)
         if self.goals not in SELECTORS:

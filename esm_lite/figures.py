@@ -31,9 +31,9 @@ EXTRA_LOOKS = tuple((d, mk) for mk in ("o", "P", "h", "+", "1", "p") for d, _ in
 """Further looks, once VARIANT_LOOKS are taken: every dash again with other markers."""
 
 
-def completed_runs(variant: str | Path, seeds=None) -> list[list[dict]]:
+def completed_runs(variant: str | Path, seeds=None, by_seed: bool = False) -> list[list[dict]] | dict[int, list[dict]]:
     """The progress rows of each ``variant/seed*/`` run (only ``seeds``, a collection of seed numbers,
-    where given), seed by seed, less any run still in progress
+    where given), seed by seed (``by_seed``: as {seed: rows}), less any run still in progress
     (its config.json status "running") that holds fewer env steps than the longest of the others:
     a curve cut to it would show a shorter budget than its finished seeds hold. Each run left out
     is named in a warning; a "running" run as long as the others (one whose process has stopped) stays."""
@@ -49,14 +49,16 @@ def completed_runs(variant: str | Path, seeds=None) -> list[list[dict]]:
         return config.exists() and json.loads(config.read_text()).get("status", "") == "running"
     done = [steps(r) for p, r in zip(paths, runs) if not running(p)]
     longest = max(done, default=max(map(steps, runs), default=0))
-    kept = []
+    kept = {}
     for path, rows in zip(paths, runs):
         if running(path) and steps(rows) < longest:
             warnings.warn(f"{path.parent}: still running at {steps(rows):,.0f} env steps, left out of the curve "
                           f"(the others hold {longest:,.0f})", stacklevel=2)
             continue
-        kept.append(rows)
-    return kept
+        kept[path] = rows
+    if by_seed:
+        return {int(p.parent.name[4:]): rows for p, rows in kept.items() if p.parent.name[4:].isdigit()}
+    return list(kept.values())
 
 
 def load_curves(folder: str | Path, column: str = "test_success", seeds=None) -> dict:
@@ -688,19 +690,14 @@ def _method_grids(folder: str | Path, methods, column: str, points: int = 60) ->
 
 def fig2_final_tests(data: str | Path = DATA, task: str = FIG2_TASK, methods=FIG2_COMPARISON) -> dict:
     """{method: {seed: (env steps, final test success)}} of the named methods under data/fig2/TASK/:
-    the last evaluation of each run, a run still in progress (config.json status "running") left out."""
+    the last evaluation of each run, runs still in progress left out as in ``completed_runs``."""
     folder = Path(data) / "fig2" / task
     out = {}
     for m in methods:
-        runs = {}
-        for path in (folder / m).glob("seed*/progress.csv"):
-            config = path.parent / "config.json"
-            running = config.exists() and json.loads(config.read_text()).get("status") == "running"
-            rows = read_progress(path)
-            if rows and not running and path.parent.name[4:].isdigit():
-                runs[int(path.parent.name[4:])] = (int(rows[-1]["env_steps"]), rows[-1]["test_success"])
+        runs = completed_runs(folder / m, by_seed=True) if (folder / m).is_dir() else {}
+        runs = {seed: (int(rows[-1]["env_steps"]), rows[-1]["test_success"]) for seed, rows in sorted(runs.items()) if rows}
         if runs:
-            out[m] = dict(sorted(runs.items()))
+            out[m] = runs
     return out
 
 
